@@ -1,0 +1,20 @@
+"""nanofb: feedback design for suppressing nano-scale stick-slip of an AFM tip."""
+
+from ._design_file import ACCEPTED_KEYS as ACCEPTED_KEYS
+from ._design_file import design_to_toml as design_to_toml
+from ._design_file import dump_design as dump_design
+from ._design_file import load_design as load_design
+from ._design_file import loads_design as loads_design
+from ._params import UNITS as UNITS
+from ._params import Controller as Controller
+from ._params import Design as Design
+from ._params import DesignError as DesignError
+from ._params import Initial as Initial
+from ._params import Motion as Motion
+from ._params import Plant as Plant
+from ._params import Uncertainty as Uncertainty
+from ._params import to_si as to_si
+from ._presets import PRESETS as PRESETS
+from ._presets import preset as preset
+
+__version__ = "0.1.0"

@@ -1,0 +1,336 @@
+"""Parameters of a design: frozen, self-validating dataclasses.
+
+Internal units are nm, nN, s and kg. They are consistent because
+1 nN = 1 kg nm / s**2 exactly; a stiffness in nN/nm has the same number as in
+N/m. Every field is stored as a float in the internal unit listed in
+:data:`UNITS`; :func:`to_si` converts for output.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+__all__ = [
+    "UNITS",
+    "SI_UNITS",
+    "DesignError",
+    "Plant",
+    "Motion",
+    "Controller",
+    "Uncertainty",
+    "Initial",
+    "Design",
+    "to_si",
+]
+
+#: Internal unit of every parameter (a pint expression).
+UNITS: dict[str, str] = {
+    # plant
+    "k_c": "nN/nm",
+    "m": "kg",
+    "F_f0": "nN",
+    "F_f1": "nN",
+    "F_f2": "nN",
+    "v_1": "nm/s",
+    "a": "nm",
+    "D_xi": "nN**2*s",
+    "D_eta": "nN**2*s",
+    # motion
+    "v_star": "nm/s",
+    # controller
+    "k_x": "nN/nm",
+    "k_I": "nN/(nm*s)",
+    "T": "s",
+    "gamma_ft": "1/s",
+    # uncertainty
+    "Dk_c": "nN/nm",
+    "DF_f0": "nN",
+    "DF_f1": "nN",
+    "DF_f2": "nN",
+    "Dv_1": "nm/s",
+    "Da": "nm",
+    "Dphi": "rad",
+    # initial conditions
+    "x0": "nm",
+    "v0": "nm/s",
+    "dxhat0": "nm",
+}
+
+#: SI unit for each internal unit, with the factor internal -> SI.
+_SI: dict[str, tuple[str, float]] = {
+    "nN/nm": ("N/m", 1.0),
+    "kg": ("kg", 1.0),
+    "nN": ("N", 1e-9),
+    "nm/s": ("m/s", 1e-9),
+    "nm": ("m", 1e-9),
+    "nN**2*s": ("N**2*s", 1e-18),
+    "nN/(nm*s)": ("N/(m*s)", 1.0),
+    "s": ("s", 1.0),
+    "1/s": ("1/s", 1.0),
+    "rad": ("rad", 1.0),
+    "1": ("1", 1.0),
+    "nm**2": ("m**2", 1e-18),
+    "nm**2/s**2": ("m**2/s**2", 1e-18),
+    "nN/(nm*kg)": ("1/s**2", 1.0),
+}
+SI_UNITS = {unit: si for unit, (si, _) in _SI.items()}
+
+
+def to_si(value: float, unit: str) -> tuple[float, str]:
+    """Convert a value in an internal unit to SI.
+
+    Parameters
+    ----------
+    value : float
+        Value in the internal unit ``unit``.
+    unit : str
+        One of the internal unit strings of :data:`UNITS` (or a derived one
+        such as ``"nm**2"``).
+
+    Returns
+    -------
+    tuple of (float, str)
+        The value in SI and the SI unit string.
+    """
+    si, factor = _SI[unit]
+    return value * factor, si
+
+
+class DesignError(ValueError):
+    """Unusable design input; ``str(err)`` is one line naming file, key and problem."""
+
+    def __init__(self, key: str, problem: str, file: str | None = None):
+        self.key = key
+        self.problem = problem
+        self.file = file
+        super().__init__(self._text())
+
+    def _text(self) -> str:
+        where = f"{self.file}: " if self.file else ""
+        return f"{where}{self.key}: {self.problem}"
+
+    def with_file(self, file: str) -> DesignError:
+        """Return the same error attributed to ``file``."""
+        return DesignError(self.key, self.problem, file)
+
+
+def _check(obj: Any, section: str, rules: dict[str, str]) -> None:
+    """Validate float fields of a dataclass: finite and by rule."""
+    for f in fields(obj):
+        if f.name not in rules:
+            continue
+        value = getattr(obj, f.name)
+        key = f"{section}.{f.name}"
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise DesignError(key, f"expected a number, got {type(value).__name__}")
+        if not math.isfinite(value):
+            raise DesignError(key, f"must be finite, got {value}")
+        rule = rules[f.name]
+        if rule == "positive" and not value > 0:
+            raise DesignError(key, f"must be > 0, got {value:g} {UNITS[f.name]}")
+        if rule == "nonnegative" and not value >= 0:
+            raise DesignError(key, f"must be >= 0, got {value:g} {UNITS[f.name]}")
+        object.__setattr__(obj, f.name, float(value))
+
+
+@dataclass(frozen=True)
+class Plant:
+    """AFM tip on a lattice: the paper's ``Dynamical equations of the sample``.
+
+    Parameters
+    ----------
+    k_c : float
+        Cantilever stiffness [nN/nm].
+    m : float
+        Effective tip mass [kg].
+    F_f0, F_f1 : float
+        Mean friction ``F_f0 + F_f1 ln(v/v_1)`` [nN].
+    F_f2 : float
+        Amplitude of the lattice force ``F_f2 sin(2 pi x/a)`` [nN].
+    v_1 : float
+        Reference velocity of the friction law [nm/s].
+    a : float
+        Lattice constant [nm].
+    D_xi : float
+        Thermal noise strength [nN**2 s], ``E xi(t) xi(t') = D_xi delta(t-t')``.
+    D_eta : float
+        Force measurement noise strength [nN**2 s] (the paper gives no value).
+    """
+
+    k_c: float
+    m: float
+    F_f0: float
+    F_f1: float
+    F_f2: float
+    v_1: float
+    a: float
+    D_xi: float
+    D_eta: float
+
+    def __post_init__(self) -> None:
+        _check(
+            self,
+            "plant",
+            {
+                "k_c": "positive",
+                "m": "positive",
+                "F_f0": "any",
+                "F_f1": "positive",
+                "F_f2": "nonnegative",
+                "v_1": "positive",
+                "a": "positive",
+                "D_xi": "nonnegative",
+                "D_eta": "nonnegative",
+            },
+        )
+
+
+@dataclass(frozen=True)
+class Motion:
+    """Desired motion ``x* = v_star t`` with ``v_star`` [nm/s] > 0."""
+
+    v_star: float
+
+    def __post_init__(self) -> None:
+        _check(self, "motion", {"v_star": "positive"})
+
+
+@dataclass(frozen=True)
+class Controller:
+    """Gains and filter of the paper's ``Real-time feedback control``.
+
+    Parameters
+    ----------
+    k_x : float
+        Proportional gain [nN/nm], >= 0.
+    k_I : float
+        Integral gain [nN/(nm s)], >= 0.
+    T : float
+        Filter window [s], > 0.
+    gamma_ft : float
+        Filter damping rate [1/s], >= 0.
+    """
+
+    k_x: float
+    k_I: float
+    T: float
+    gamma_ft: float
+
+    def __post_init__(self) -> None:
+        _check(
+            self,
+            "controller",
+            {"k_x": "nonnegative", "k_I": "nonnegative", "T": "positive", "gamma_ft": "nonnegative"},
+        )
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """Signed offsets of the true plant from the nominal one (``true = nominal + D``).
+
+    The robust analysis treats each as the half-width of a symmetric box
+    ``[-|D|, |D|]``; the simulator applies the signed value to the plant.
+    ``Dphi`` [rad] is a phase offset of the lattice force.
+    """
+
+    Dk_c: float = 0.0
+    DF_f0: float = 0.0
+    DF_f1: float = 0.0
+    DF_f2: float = 0.0
+    Dv_1: float = 0.0
+    Da: float = 0.0
+    Dphi: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check(self, "uncertainty", {f.name: "any" for f in fields(self)})
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Initial state (the paper gives none): ``x(0) = x0``, ``v(0) = v0``.
+
+    ``v0 = None`` means ``v0 = v_star``. ``dxhat0`` is the initial estimation
+    error ``xhat(0) - x(0)`` used by the ``analysis`` estimator.
+    """
+
+    x0: float = 0.0
+    v0: float | None = None
+    dxhat0: float = 0.0
+
+    def __post_init__(self) -> None:
+        rules = {"x0": "any", "dxhat0": "any"}
+        if self.v0 is not None:
+            rules["v0"] = "positive"
+        _check(self, "initial", rules)
+
+
+@dataclass(frozen=True)
+class Design:
+    """A complete design: plant, desired motion, controller, optional uncertainty."""
+
+    plant: Plant
+    motion: Motion
+    controller: Controller
+    uncertainty: Uncertainty | None = None
+    initial: Initial = field(default_factory=Initial)
+    name: str = "design"
+
+    def __post_init__(self) -> None:
+        for attr, cls in (
+            ("plant", Plant),
+            ("motion", Motion),
+            ("controller", Controller),
+            ("initial", Initial),
+        ):
+            if not isinstance(getattr(self, attr), cls):
+                raise DesignError(attr, f"expected {cls.__name__}")
+        if self.uncertainty is not None and not isinstance(self.uncertainty, Uncertainty):
+            raise DesignError("uncertainty", "expected Uncertainty or None")
+        if self.uncertainty is not None:
+            for name in ("k_c", "F_f1", "F_f2", "v_1", "a"):
+                true = getattr(self.plant, name) + getattr(self.uncertainty, f"D{name}")
+                if not (true > 0 or (name == "F_f2" and true == 0)):
+                    raise DesignError(
+                        f"uncertainty.D{name}", f"makes the true {name} non-positive ({true:g})"
+                    )
+
+    # ------------------------------------------------------------------ views
+    @property
+    def v0(self) -> float:
+        """Initial velocity [nm/s] (``v_star`` unless set)."""
+        return self.motion.v_star if self.initial.v0 is None else self.initial.v0
+
+    def true_plant(self) -> Plant:
+        """The plant the simulator integrates: nominal + signed uncertainty."""
+        u = self.uncertainty
+        if u is None:
+            return self.plant
+        p = self.plant
+        return replace(
+            p,
+            k_c=p.k_c + u.Dk_c,
+            F_f0=p.F_f0 + u.DF_f0,
+            F_f1=p.F_f1 + u.DF_f1,
+            F_f2=p.F_f2 + u.DF_f2,
+            v_1=p.v_1 + u.Dv_1,
+            a=p.a + u.Da,
+        )
+
+    def values(self) -> dict[str, float]:
+        """All parameters by name (internal units), uncertainties zero if absent."""
+        out: dict[str, float] = {}
+        out.update(asdict(self.plant))
+        out.update(asdict(self.motion))
+        out.update(asdict(self.controller))
+        out.update(asdict(self.uncertainty or Uncertainty()))
+        return out
+
+    def with_gains(self, **gains: float) -> Design:
+        """Copy with controller fields replaced (``k_x``, ``k_I``, ``T``, ``gamma_ft``)."""
+        return replace(self, controller=replace(self.controller, **gains))
+
+    def nominal(self) -> Design:
+        """Copy without the uncertainty section."""
+        return replace(self, uncertainty=None)

@@ -1,0 +1,89 @@
+"""The ``nanofb`` command line.
+
+Each subcommand lives in its own module ``nanofb/cli/_<name>.py`` exposing
+``register(subparsers) -> None``; the module adds an ``argparse`` parser whose
+``func(args) -> int`` runs it. Command modules import heavy libraries inside
+``func`` so that ``nanofb --help`` stays fast.
+
+Exit codes: 0 success, 1 the design failed what was asked (check/validate),
+2 unusable input (one line on stderr naming file, key and problem).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from .._params import DesignError
+
+__all__ = ["main", "COMMANDS", "UsageError"]
+
+#: Subcommand modules, in help order. A missing module is skipped.
+COMMANDS = ("check", "region", "design", "simulate", "validate", "reproduce")
+
+
+class UsageError(Exception):
+    """Bad command-line input that is not a design-file problem (exit 2)."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the top-level parser with every available subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="nanofb",
+        description="Feedback design for suppressing nano-scale stick-slip of an AFM tip.",
+    )
+    parser.add_argument("--version", action="store_true", help="print the version and exit")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        try:
+            mod = importlib.import_module(f"._{name}", __name__)
+        except ModuleNotFoundError as exc:
+            if exc.name == f"{__name__}._{name}":
+                continue
+            raise
+        mod.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.version:
+        from .. import __version__
+
+        print(__version__)
+        return 0
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args))
+    except DesignError as exc:
+        print(f"nanofb {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except UsageError as exc:
+        print(f"nanofb {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"nanofb {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+def load_design_arg(path: str):
+    """Load a design from a file path or ``preset:NAME`` (raises DesignError)."""
+    from .._design_file import load_design
+    from .._presets import PRESETS
+
+    if path.startswith("preset:"):
+        name = path.split(":", 1)[1]
+        if name not in PRESETS:
+            raise DesignError("<preset>", f"unknown preset {name!r}; known: {', '.join(PRESETS)}")
+        return PRESETS[name]
+    return load_design(path)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
