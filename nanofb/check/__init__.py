@@ -1,0 +1,15 @@
+"""``nanofb check``: every inequality of the paper and nanofb's own, with margins.
+
+See ``docs/conditions.md`` for the derivation of each condition.
+"""
+
+from ._check import DEFAULT_DURATION as DEFAULT_DURATION
+from ._check import assert_design_ok as assert_design_ok
+from ._check import check_design as check_design
+from ._check import default_travel as default_travel
+from ._conditions import CONDITIONS as CONDITIONS
+from ._conditions import condition_names as condition_names
+from ._result import CheckResult as CheckResult
+from ._result import Condition as Condition
+from ._robust import WorstCase as WorstCase
+from ._robust import worst_case as worst_case

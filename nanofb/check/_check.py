@@ -1,0 +1,118 @@
+"""``check_design`` and ``assert_design_ok``: evaluate every condition of a design."""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+from .._params import Design, DesignError
+from ._conditions import condition_names, evaluate_condition
+from ._result import CheckResult
+
+__all__ = ["check_design", "assert_design_ok", "DEFAULT_DURATION", "default_travel"]
+
+#: Duration [s] whose travel ``v_star * DEFAULT_DURATION`` the travel-dependent
+#: conditions use unless told otherwise (the paper's runs are this long at most).
+DEFAULT_DURATION = 20.0
+
+
+def default_travel(design: Design) -> float:
+    """Default travel [nm]: ``v_star * DEFAULT_DURATION``."""
+    return design.motion.v_star * DEFAULT_DURATION
+
+
+def check_design(design: Design, *, margin: float = 10.0, travel: float | None = None) -> CheckResult:
+    """Evaluate every condition of ``design``.
+
+    Parameters
+    ----------
+    design : Design
+        The design; the uncertainty conditions are evaluated only if it has an
+        uncertainty section.
+    margin : float, optional
+        How many times smaller the left side of a ``"<<"`` condition must be
+        (>= 1, default 10).
+    travel : float, optional
+        Intended travel [nm] for the travel-dependent conditions (lattice phase
+        drift); default :func:`default_travel`.
+
+    Returns
+    -------
+    CheckResult
+
+    Raises
+    ------
+    DesignError
+        For an unusable ``margin`` or ``travel``.
+
+    Examples
+    --------
+    >>> from nanofb import PRESETS
+    >>> from nanofb.check import check_design
+    >>> result = check_design(PRESETS["paper-feedback"])
+    >>> result["kI_nominal"].passed
+    True
+    """
+    if not isinstance(design, Design):
+        raise TypeError(f"check_design expects a Design, got {type(design).__name__}")
+    if isinstance(margin, bool) or not isinstance(margin, int | float) or not math.isfinite(margin) or margin < 1:
+        raise DesignError("margin", f"must be a finite number >= 1, got {margin!r}")
+    travel = default_travel(design) if travel is None else travel
+    if isinstance(travel, bool) or not isinstance(travel, int | float) or not math.isfinite(travel) or travel < 0:
+        raise DesignError("travel", f"must be a finite length >= 0, got {travel!r}")
+    values = design.values()
+    names = condition_names(uncertain=design.uncertainty is not None)
+    conditions = tuple(
+        evaluate_condition(n, values, margin=float(margin), travel=float(travel)) for n in names
+    )
+    return CheckResult(design=design.name, conditions=conditions, margin=float(margin), travel=travel * 1e-9)
+
+
+def assert_design_ok(
+    design_or_path: Design | str | os.PathLike[str], *, margin: float = 10.0, travel: float | None = None
+) -> CheckResult:
+    """Assert that a design meets every condition (for a user's own test suite).
+
+    Parameters
+    ----------
+    design_or_path : Design, path or ``"preset:NAME"``
+        The design, or a design file to load.
+    margin, travel : float, optional
+        As for :func:`check_design`.
+
+    Returns
+    -------
+    CheckResult
+        When every condition passes.
+
+    Raises
+    ------
+    AssertionError
+        Listing each failed condition with both sides, the ratio and its source.
+
+    Examples
+    --------
+    >>> from nanofb.check import assert_design_ok
+    >>> assert_design_ok("preset:paper-feedback")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    AssertionError: design 'paper-feedback' fails ... condition(s):...
+    """
+    if isinstance(design_or_path, Design):
+        design = design_or_path
+    elif isinstance(design_or_path, str) and design_or_path.startswith("preset:"):
+        from ..cli import load_design_arg
+
+        design = load_design_arg(design_or_path)
+    else:
+        from .._design_file import load_design
+
+        design = load_design(Path(design_or_path))
+    result = check_design(design, margin=margin, travel=travel)
+    if not result.all_passed:
+        lines = [f"design {result.design!r} fails {len(result.failed)} condition(s):"]
+        for c in result.failed:
+            lines.append(f"  {c.name}: {c.lhs:.4g} {c.relation} {c.rhs:.4g} {c.unit} does not hold "
+                         f"(ratio {c.ratio:.3g}, margin {result.margin:g}; {c.source})")
+        raise AssertionError("\n".join(lines))
+    return result

@@ -1,0 +1,210 @@
+"""The inequalities ``nanofb check`` evaluates, each built from the symbolic layer.
+
+Every side is a sympy expression from :mod:`nanofb.symbolic` evaluated by
+cached lambdify, or (the ``*_exact`` conditions) the minimum of such an
+expression over the uncertainty set (:func:`~nanofb.check._robust.worst_case`).
+Derivations: ``docs/conditions.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import sympy as sp
+
+from .._params import to_si
+from ..symbolic import (
+    SYMBOLS,
+    error_system,
+    estimator_lattice_error,
+    estimator_loop_slope,
+    estimator_noise,
+    estimator_static_bias,
+    first_order_stiffness,
+    numeric_function,
+    paper_bounds,
+    stationary_covariance,
+)
+from ..symbolic._symbols import GAIN_KEYS
+from ._result import Condition
+from ._robust import worst_case
+
+__all__ = ["CONDITIONS", "TRAVEL", "evaluate_condition", "condition_names"]
+
+S = SYMBOLS
+#: Intended travel [nm] of the motion (a check setting, not a design parameter).
+TRAVEL = sp.Symbol("travel", positive=True)
+_DOC = "nanofb: docs/conditions.md#"
+
+
+@dataclass(frozen=True)
+class _Spec:
+    name: str
+    relation: str
+    unit: str  # internal unit of both sides
+    source: str
+    description: str
+    uncertain: bool
+    # values, travel -> (lhs, rhs, symbols both sides depend on) in internal units
+    sides: Callable[[Mapping[str, float], float], tuple[float, float, frozenset]]
+
+
+def _expr_sides(lhs: sp.Expr, rhs: sp.Expr) -> Callable:
+    lhs, rhs = sp.sympify(lhs), sp.sympify(rhs)
+    symbols = frozenset(x.name for x in (lhs.free_symbols | rhs.free_symbols))
+
+    def sides(values: Mapping[str, float], travel: float) -> tuple[float, float, frozenset]:
+        # a division by zero means an infinite side (e.g. no lattice mismatch): allowed
+        with np.errstate(divide="ignore"):
+            out = numeric_function([lhs, rhs])({**values, "travel": travel})
+        return float(out[0]), float(out[1]), symbols
+
+    return sides
+
+
+def _solve_for(expr: sp.Expr, symbol: sp.Symbol) -> sp.Expr:
+    (root,) = sp.solve(sp.numer(sp.together(expr)), symbol)
+    return sp.simplify(root)
+
+
+@lru_cache(maxsize=1)
+def _uncertain_exprs() -> dict[str, sp.Expr]:
+    es = error_system(True)
+    return {
+        "ma1": sp.expand(S["m"] * es.cubic[2]),
+        "kI_star": _solve_for(es.hurwitz[1], S["k_I"]),
+        "a2v": sp.simplify(S["m"] * S["v_star"] * es.cubic[1]),
+    }
+
+
+def _delta_x_exact(values: Mapping[str, float], travel: float) -> tuple[float, float, frozenset]:
+    ex = _uncertain_exprs()
+    nominal, _ = first_order_stiffness()
+    stiff = float(numeric_function(nominal)(values))
+    wc = worst_case(ex["ma1"], values, travel=travel)
+    syms = frozenset(x.name for x in ex["ma1"].free_symbols) - {"theta", "theta_p"}
+    return stiff - wc.value, stiff, syms
+
+
+def _kI_robust_exact(values: Mapping[str, float], travel: float) -> tuple[float, float, frozenset]:
+    ex = _uncertain_exprs()
+    syms = frozenset(x.name for x in ex["kI_star"].free_symbols) - {"theta", "theta_p"} | {"k_I"}
+    a2_min = worst_case(ex["a2v"], values, travel=travel).value
+    if not a2_min > 0:  # a2 changes sign in the box: no k_I is robustly stable
+        return float(values["k_I"]), math.nan, syms
+    return float(values["k_I"]), worst_case(ex["kI_star"], values, travel=travel).value, syms
+
+
+@lru_cache(maxsize=1)
+def _specs() -> dict[str, _Spec]:
+    paper_cov = stationary_covariance("paper")
+    full_cov = stationary_covariance("full")
+    es = error_system(False)
+    pb = paper_bounds()
+    stiffness, swing = estimator_loop_slope()
+    lattice_rad = S["a"] / (2 * sp.pi)
+    # worst-case phase drift 2 pi L |1/(a+Da) - 1/a| over the box, solved for drift = 1 rad
+    drift = sp.Abs(2 * sp.pi * TRAVEL * (1 / (S["a"] + S["Da"]) - 1 / S["a"])).subs(S["Da"], -sp.Abs(S["Da"]))
+    travel_1rad = _solve_for(sp.simplify(drift) - 1, TRAVEL)
+    specs = [
+        ("filtering", "<<", "1/s", "Filtering condition", False, S["gamma_ft"], 1 / S["T"],
+         "Window filter decays little over its window, gamma_ft << 1/T (the appendix's approximation)."),
+        ("weak_noise_position", "<<", "nN**2*s", "Tiny fluctuation condition", False, S["D_xi"],
+         sp.simplify(S["D_xi"] * S["a"] ** 2 / paper_cov.variance("dx")),
+         "Stationary position variance V_x (paper model) small against a**2."),
+        ("weak_noise_velocity", "<<", "nN**2*s", "Tiny fluctuation condition", False, S["D_xi"],
+         sp.simplify(S["D_xi"] * S["v_star"] ** 2 / paper_cov.variance("dv")),
+         "Stationary velocity variance V_v small against v***2 (needed to linearize ln v)."),
+        ("kI_nominal", "<", "nN/(nm*s)", "kI without uncertainties", False, S["k_I"],
+         _solve_for(es.hurwitz[1], S["k_I"]),
+         "Routh-Hurwitz of the nominal cubic: k_I below F_f1 (k_c + k_x)/(m v*)."),
+        ("weak_noise_position_kI", "<<", "nN**2*s", _DOC + "weak-noise-with-the-integrator", False, S["D_xi"],
+         sp.simplify(S["D_xi"] * S["a"] ** 2 / full_cov.variance("dx")),
+         "Exact stationary V_x with the integrator (Lyapunov of (dx, dv, q)) small against a**2."),
+        ("estimator_loop_well_posed", "<", "nN/nm", _DOC + "estimator-loop-well-posed", False, swing, stiffness,
+         "xhat = u(xhat) - Fhat/k_c has a unique solution for every Fhat: 2 pi F_f2/a < k_c + k_x."),
+        ("filter_dc_gain", "<<", "nm", _DOC + "filter-dc-gain", False, estimator_static_bias(), lattice_rad,
+         "Static estimation bias (1 - H(0)) (F_f0 + F_f1 ln(v*/v_1))/k_c small against a/(2 pi)."),
+        ("filter_lattice_tracking", "<<", "nm", _DOC + "filter-lattice-tracking", False,
+         estimator_lattice_error(), lattice_rad,
+         "Estimation error |1 - H(i 2 pi v*/a)| F_f2/k_c from the lattice compensation small against a/(2 pi)."),
+        ("measurement_noise", "<<", "nm", _DOC + "measurement-noise", False, estimator_noise(), lattice_rad,
+         "Standard deviation of xhat from the filtered force-measurement noise small against a/(2 pi)."),
+        ("uncertainty_delta_x", "<", "nN/nm", "Bounds of the uncertainties", True, pb["delta_x"],
+         first_order_stiffness()[0], "The paper's first-order stiffness loss Delta_x below k_c + k_x."),
+        ("uncertainty_F_f1", "<", "nN", "Bounds of the uncertainties", True,
+         sp.simplify(S["F_f1"] - pb["F_f1_min"]), S["F_f1"], "Friction slope stays positive: |DF_f1| < F_f1."),
+        ("kI_robust", "<", "nN/(nm*s)", "Upper bound of kI", True, S["k_I"], pb["kI_max"],
+         "The paper's robust bound (F_f1 - |DF_f1|)(k_c + k_x - Delta_x)/(m v*)."),
+    ]
+    out = {
+        name: _Spec(name, rel, unit, src, desc, unc, _expr_sides(lhs, rhs))
+        for name, rel, unit, src, unc, lhs, rhs, desc in specs
+    }
+    out["uncertainty_delta_x_exact"] = _Spec(
+        "uncertainty_delta_x_exact", "<", "nN/nm", _DOC + "exact-robust-conditions",
+        "Exact worst-case loss of m a1 over the box, theta and the drift over the travel, below k_c + k_x.",
+        True, _delta_x_exact,
+    )
+    out["kI_robust_exact"] = _Spec(
+        "kI_robust_exact", "<", "nN/(nm*s)", _DOC + "exact-robust-conditions",
+        "k_I below the exact Hurwitz bound minimized over the box, theta and the drift over the travel.",
+        True, _kI_robust_exact,
+    )
+    out["lattice_mismatch_travel"] = _Spec(
+        "lattice_mismatch_travel", "<<", "nm", _DOC + "lattice-mismatch-travel",
+        "Travel small against the travel over which Da drifts the plant lattice phase by 1 rad.",
+        True, _expr_sides(TRAVEL, travel_1rad),
+    )
+    return out
+
+
+#: Condition names in evaluation order (the last six need an uncertainty section).
+CONDITIONS: tuple[str, ...] = (
+    "filtering", "weak_noise_position", "weak_noise_velocity", "kI_nominal",
+    "weak_noise_position_kI", "estimator_loop_well_posed", "filter_dc_gain", "filter_lattice_tracking",
+    "measurement_noise",
+    "uncertainty_delta_x", "uncertainty_F_f1", "kI_robust",
+    "uncertainty_delta_x_exact", "kI_robust_exact", "lattice_mismatch_travel",
+)
+
+
+def condition_names(*, uncertain: bool) -> tuple[str, ...]:
+    """Names evaluated for a design with (``uncertain=True``) or without an uncertainty section."""
+    specs = _specs()
+    return tuple(n for n in CONDITIONS if uncertain or not specs[n].uncertain)
+
+
+def _passes(lhs: float, rhs: float, relation: str, margin: float) -> bool:
+    if math.isnan(lhs) or math.isnan(rhs):
+        return False
+    if relation == "<":
+        return lhs < rhs
+    # "<<": at least `margin` times smaller; relative slack 1e-12 absorbs rounding of equal sides
+    return lhs * margin <= rhs * (1.0 + 1e-12) if rhs >= 0 else False
+
+
+def evaluate_condition(name: str, values: Mapping[str, float], *, margin: float, travel: float) -> Condition:
+    """Evaluate one condition for design ``values`` (internal units), travel [nm]."""
+    spec = _specs()[name]
+    lhs, rhs, symbols = spec.sides(values, travel)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = float(np.float64(lhs) / np.float64(rhs))
+    lhs_si, unit = to_si(lhs, spec.unit)
+    rhs_si, _ = to_si(rhs, spec.unit)
+    return Condition(
+        name=name,
+        passed=_passes(lhs, rhs, spec.relation, margin),
+        lhs=lhs_si,
+        rhs=rhs_si,
+        unit=unit,
+        ratio=ratio,
+        source=spec.source,
+        relation=spec.relation,
+        gain_dependent=bool(symbols & set(GAIN_KEYS)),
+        description=spec.description,
+    )

@@ -1,0 +1,46 @@
+"""JUnit XML for CI systems: one ``<testcase>`` per condition."""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ._result import CheckResult
+
+__all__ = ["junit_xml"]
+
+
+def junit_xml(result: CheckResult) -> str:
+    """Render ``result`` as a JUnit XML document (a single ``<testsuite>``).
+
+    Parameters
+    ----------
+    result : CheckResult
+
+    Returns
+    -------
+    str
+        XML text; failed conditions carry a ``<failure>`` with both sides and the ratio.
+    """
+    failures = len(result.failed)
+    suite = ET.Element(
+        "testsuite",
+        name=f"nanofb check {result.design}",
+        tests=str(len(result.conditions)),
+        failures=str(failures),
+        errors="0",
+        skipped="0",
+    )
+    for c in result.conditions:
+        case = ET.SubElement(suite, "testcase", classname=f"nanofb.check.{result.design}", name=c.name)
+        text = (f"{c.name}: lhs {c.lhs:.6g} {c.relation} rhs {c.rhs:.6g} [{c.unit}], ratio {c.ratio:.6g} "
+                f"(margin {result.margin:g}); source: {c.source}")
+        if not c.passed:
+            fail = ET.SubElement(case, "failure", message=text, type="ConditionFailed")
+            fail.text = c.description
+        else:
+            out = ET.SubElement(case, "system-out")
+            out.text = text
+    ET.indent(suite)
+    return ET.tostring(suite, encoding="unicode", xml_declaration=True) + "\n"

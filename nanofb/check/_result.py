@@ -1,0 +1,185 @@
+"""Result objects of ``nanofb check``: one :class:`Condition` per inequality."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = ["Condition", "CheckResult"]
+
+RELATIONS = ("<", "<<")
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One inequality ``lhs < rhs`` (or ``lhs << rhs``) evaluated for a design.
+
+    Attributes
+    ----------
+    name : str
+        Stable identifier (e.g. ``"kI_nominal"``).
+    passed : bool
+        ``lhs < rhs`` for ``"<"``; ``lhs * margin <= rhs`` for ``"<<"``.
+    lhs, rhs : float
+        Both sides in SI units (``nan`` when undefined, ``inf`` allowed).
+    unit : str
+        SI unit of both sides.
+    ratio : float
+        ``lhs / rhs``.
+    source : str
+        The paper's LaTeX ``\\label`` or ``"nanofb: <doc anchor>"``.
+    relation : str
+        ``"<"`` or ``"<<"``.
+    gain_dependent : bool
+        Whether ``k_x``, ``k_I``, ``T`` or ``gamma_ft`` can change it.
+    description : str
+        One sentence: what the inequality guards.
+    """
+
+    name: str
+    passed: bool
+    lhs: float
+    rhs: float
+    unit: str
+    ratio: float
+    source: str
+    relation: str
+    gain_dependent: bool
+    description: str
+
+    def __post_init__(self) -> None:
+        if self.relation not in RELATIONS:
+            raise ValueError(f"relation must be one of {RELATIONS}, got {self.relation!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict; non-finite numbers become ``None`` (JSON ``null``)."""
+        return {
+            "name": self.name,
+            "passed": bool(self.passed),
+            "lhs": _json_float(self.lhs),
+            "rhs": _json_float(self.rhs),
+            "unit": self.unit,
+            "ratio": _json_float(self.ratio),
+            "source": self.source,
+            "relation": self.relation,
+            "gain_dependent": bool(self.gain_dependent),
+            "description": self.description,
+        }
+
+
+def _json_float(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def _fmt(x: float) -> str:
+    return "nan" if math.isnan(x) else f"{x:.3g}"
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """All conditions of one design (the result of :func:`nanofb.check.check_design`).
+
+    Attributes
+    ----------
+    design : str
+        Design name.
+    conditions : tuple of Condition
+    margin : float
+        Factor by which ``"<<"`` sides must differ.
+    travel : float
+        Travel [m] used by the travel-dependent conditions.
+    """
+
+    design: str
+    conditions: tuple[Condition, ...]
+    margin: float
+    travel: float
+
+    @property
+    def all_passed(self) -> bool:
+        """Whether every condition holds."""
+        return all(c.passed for c in self.conditions)
+
+    @property
+    def success(self) -> bool:
+        """Alias of :attr:`all_passed`."""
+        return self.all_passed
+
+    @property
+    def failed(self) -> tuple[Condition, ...]:
+        """The conditions that do not hold."""
+        return tuple(c for c in self.conditions if not c.passed)
+
+    def __getitem__(self, name: str) -> Condition:
+        for c in self.conditions:
+            if c.name == name:
+                return c
+        raise KeyError(f"no condition {name!r}; known: {', '.join(c.name for c in self.conditions)}")
+
+    def names(self) -> tuple[str, ...]:
+        """Condition names in order."""
+        return tuple(c.name for c in self.conditions)
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"design", "all_passed", "margin", "travel", "conditions": [...]}``, values SI."""
+        return {
+            "design": self.design,
+            "all_passed": self.all_passed,
+            "margin": self.margin,
+            "travel": self.travel,
+            "conditions": [c.to_dict() for c in self.conditions],
+        }
+
+    def to_json(self) -> str:
+        """:meth:`to_dict` as strict JSON (no NaN/Infinity literals)."""
+        import json
+
+        return json.dumps(self.to_dict(), indent=2, allow_nan=False)
+
+    def table(self) -> str:
+        """Plain-text table: name, lhs, rhs, unit, ratio, need, pass/fail, source."""
+        head = ("condition", "lhs", "rhs", "unit", "ratio", "need", "result", "source")
+        rows = [head]
+        for c in self.conditions:
+            need = f"<= {1 / self.margin:.3g}" if c.relation == "<<" else "< 1"
+            rows.append((c.name, _fmt(c.lhs), _fmt(c.rhs), c.unit, _fmt(c.ratio), need,
+                         "pass" if c.passed else "FAIL", c.source))
+        widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
+        lines = ["  ".join(cell.ljust(w) for cell, w in zip(r, widths, strict=True)).rstrip() for r in rows]
+        lines.insert(1, "  ".join("-" * w for w in widths))
+        n_fail = len(self.failed)
+        summary = "all conditions pass" if not n_fail else f"{n_fail} of {len(self.conditions)} conditions FAIL"
+        lines.append("")
+        lines.append(f"design {self.design!r}: {summary} (margin {self.margin:g} for '<<', "
+                     f"travel {self.travel:.3g} m)")
+        return "\n".join(lines)
+
+    def to_junit_xml(self) -> str:
+        """JUnit XML: one test case per condition, failures for failed ones."""
+        from ._junit import junit_xml
+
+        return junit_xml(self)
+
+    def plot(self, ax: Any = None) -> Any:
+        """Bar chart of ``lhs/rhs`` per condition (log scale); returns the matplotlib Axes."""
+        import matplotlib.pyplot as plt
+        import numpy as np
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(7, 0.35 * len(self.conditions) + 1.2))
+        names = [c.name for c in self.conditions]
+        ratios = np.array([abs(c.ratio) if math.isfinite(c.ratio) else np.nan for c in self.conditions])
+        # undefined or infinite ratios are drawn at the right edge, in red when failed
+        shown = np.clip(np.where(np.isfinite(ratios), ratios, 1e12), 1e-12, 1e12)
+        colors = ["tab:green" if c.passed else "tab:red" for c in self.conditions]
+        y = np.arange(len(names))
+        ax.barh(y, shown, color=colors)
+        ax.set_xscale("log")
+        ax.set_yticks(y, names)
+        ax.invert_yaxis()
+        ax.axvline(1.0, color="k", lw=1)
+        ax.axvline(1.0 / self.margin, color="k", lw=1, ls="--")
+        ax.set_xlabel("|lhs / rhs|  (solid: '<' limit, dashed: '<<' limit)")
+        ax.set_title(f"nanofb check: {self.design}")
+        return ax

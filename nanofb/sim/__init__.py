@@ -1,0 +1,58 @@
+"""Nonlinear SDE ensemble simulator of the AFM tip with the sampled-data feedback loop.
+
+See ``docs/simulator.md`` for the scheme, its orders and limits.
+"""
+
+from ._controllers import CONTROLLERS as CONTROLLERS
+from ._controllers import AnalysisEstimator as AnalysisEstimator
+from ._controllers import Controller as Controller
+from ._controllers import Estimator as Estimator
+from ._controllers import IdealEstimator as IdealEstimator
+from ._controllers import Law as Law
+from ._controllers import Measurement as Measurement
+from ._controllers import OpenLoop as OpenLoop
+from ._controllers import PaperEstimator as PaperEstimator
+from ._controllers import PaperLaw as PaperLaw
+from ._controllers import SampledController as SampledController
+from ._controllers import loop_root_count as loop_root_count
+from ._controllers import register_controller as register_controller
+from ._ensemble import simulate as simulate
+from ._friction import FRICTION_LAWS as FRICTION_LAWS
+from ._friction import FrictionLaw as FrictionLaw
+from ._friction import friction_force as friction_force
+from ._friction import smooth_tolerance as smooth_tolerance
+from ._integrators import INTEGRATORS as INTEGRATORS
+from ._integrators import MODELS as MODELS
+from ._integrators import Scheme as Scheme
+from ._integrators import StepControl as StepControl
+from ._result import REASONS as REASONS
+from ._result import SimPlot as SimPlot
+from ._result import SimResult as SimResult
+
+__all__ = [
+    "simulate",
+    "SimResult",
+    "SimPlot",
+    "CONTROLLERS",
+    "FRICTION_LAWS",
+    "MODELS",
+    "INTEGRATORS",
+    "REASONS",
+    "StepControl",
+    "Scheme",
+    "FrictionLaw",
+    "Controller",
+    "Estimator",
+    "Law",
+    "Measurement",
+    "SampledController",
+    "OpenLoop",
+    "PaperEstimator",
+    "AnalysisEstimator",
+    "IdealEstimator",
+    "PaperLaw",
+    "register_controller",
+    "loop_root_count",
+    "friction_force",
+    "smooth_tolerance",
+]

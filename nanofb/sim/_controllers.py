@@ -1,0 +1,368 @@
+"""Sampled-data controllers: estimators, control laws, and the registry that pairs them.
+
+The simulator calls a controller at the sample instants ``t_k = k Ts`` with
+the measurement of the interval ``(t_{k-1}, t_k]`` and holds the returned
+control until ``t_{k+1}`` (zero-order hold). Everything here is vectorized
+over paths (numpy arrays of shape ``(n_paths,)``); the plant between samples
+is the compiled kernel's business, so adding an estimator or a law never
+touches the integrator.
+
+Measurement
+    ``F_m[k] = (1/Ts) int_{t_{k-1}}^{t_k} k_c,true (u - x) dt + eta_k`` with
+    ``eta_k ~ N(0, D_eta/Ts)``: an integrate-and-dump sampler, which is the
+    exact sampled form of the white measurement noise of strength ``D_eta``.
+
+Built-in estimators
+    ``paper``: the window filter ``Fhat(t) = (1/T) int_{t-T}^t e^{-gamma (t-tau)} F_m dtau``
+    with the measurement piecewise constant over samples, realized in O(1)
+    per sample by ``S_k = r S_{k-1} + F_k - r^N F_{k-N}`` (``r = e^{-gamma Ts}``,
+    ``N = T/Ts`` taps in a ring buffer, exact re-summation every ``N`` samples
+    so that round-off cannot accumulate), ``Fhat_k = Ts c S_k / T`` with
+    ``c = (1 - r)/(gamma Ts)``; its DC gain is exactly the continuous one,
+    ``(1 - e^{-gamma T})/(gamma T)``. The history before ``t = 0`` is the
+    force consistent with the initial estimate, ``k_c (u_0 - xhat_0)``.
+    Loop rule: ``xhat_k = u_{k-1} - Fhat_k / k_c``, i.e. the control that was
+    held over the interval just measured (causal, always well defined).
+    ``analysis``: ``xhat_k = x(t_k) + dxhat0 exp(-gamma_ft t_k)``, the
+    estimator the paper's analysis assumes.
+    ``ideal``: ``xhat_k = x(t_k)``.
+
+Built-in law
+    ``paper``: ``Real-time feedback control`` with nominal parameters,
+    ``u = x* + [F_f0 + F_f1 ln(v*/v_1) + F_f2 sin(2 pi xhat/a) - k_x e - k_I q]/k_c``,
+    ``e = xhat - x*``, ``q`` by the trapezoidal rule on the samples.
+    :meth:`PaperLaw.loop_roots` counts the solutions of the simultaneous
+    equation ``xhat = u(xhat) - Fhat/k_c`` that a non-causal realization
+    would have to pick from.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._params import Design, DesignError
+
+__all__ = [
+    "Measurement",
+    "Estimator",
+    "Law",
+    "Controller",
+    "PaperEstimator",
+    "AnalysisEstimator",
+    "IdealEstimator",
+    "PaperLaw",
+    "OpenLoop",
+    "SampledController",
+    "CONTROLLERS",
+    "register_controller",
+    "loop_root_count",
+]
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What a controller sees at sample ``k``: time, measured force, and the true position.
+
+    ``x`` is there for the idealized estimators (``analysis``, ``ideal``);
+    a realizable estimator uses ``F_m`` only.
+    """
+
+    k: int
+    t: float
+    F_m: np.ndarray
+    x: np.ndarray
+
+
+class Estimator:
+    """Base class of position estimators (override :meth:`start` and :meth:`update`)."""
+
+    #: True when ``xhat`` depends on the control of the same instant (algebraic loop).
+    uses_control = False
+
+    def __init__(self, design: Design, *, Ts: float, n_paths: int):
+        self.design = design
+        self.Ts = Ts
+        self.n_paths = n_paths
+
+    def start(self, x0: np.ndarray, xhat0: np.ndarray, u0: np.ndarray) -> None:
+        """Initialize with the initial state, initial estimate and initial control."""
+
+    def update(self, y: Measurement, u_prev: np.ndarray) -> np.ndarray:
+        """Return ``xhat_k`` from the measurement and the control held over the last interval."""
+        raise NotImplementedError
+
+
+class Law:
+    """Base class of control laws (override :meth:`start` and :meth:`control`)."""
+
+    def __init__(self, design: Design, *, Ts: float, n_paths: int):
+        self.design = design
+        self.Ts = Ts
+        self.n_paths = n_paths
+
+    def start(self, xhat0: np.ndarray) -> np.ndarray:
+        """Return the initial control ``u_0`` for the initial estimate."""
+        raise NotImplementedError
+
+    def control(self, k: int, t: float, xhat: np.ndarray) -> np.ndarray:
+        """Return ``u_k`` for the estimate ``xhat_k``."""
+        raise NotImplementedError
+
+
+class Controller:
+    """Interface the simulator drives. ``feedback = False`` lets it skip per-sample calls."""
+
+    feedback = True
+    #: Ramp rate of ``u`` between samples (0: zero-order hold).
+    u_rate = 0.0
+
+    def start(self, x0: np.ndarray) -> np.ndarray:
+        """Return ``u_0`` (shape ``(n_paths,)``)."""
+        raise NotImplementedError
+
+    def sample(self, y: Measurement) -> np.ndarray:
+        """Return ``u_k`` from the measurement at sample ``k``."""
+        raise NotImplementedError
+
+    @property
+    def xhat(self) -> np.ndarray:
+        """Current position estimate (NaN where the controller has none)."""
+        return np.full(self.n_paths, np.nan)
+
+    def report(self) -> dict[str, np.ndarray]:
+        """Per-path diagnostics to store in the result (name -> array of shape (n_paths,))."""
+        return {}
+
+
+class PaperEstimator(Estimator):
+    """The paper's window filter and position estimate, realized causally."""
+
+    uses_control = True
+
+    def __init__(self, design: Design, *, Ts: float, n_paths: int):
+        super().__init__(design, Ts=Ts, n_paths=n_paths)
+        c = design.controller
+        n = c.T / Ts
+        self.N = int(round(n))
+        if self.N < 1 or abs(n - self.N) > 1e-9 * n:
+            raise DesignError("controller.T", f"the window T = {c.T:g} s must be a multiple of Ts = {Ts:g} s")
+        g = c.gamma_ft
+        self.r = math.exp(-g * Ts)
+        self.rN = self.r**self.N
+        self.gain = Ts * (-math.expm1(-g * Ts) / (g * Ts) if g > 0 else 1.0) / c.T
+        self.powers = self.r ** np.arange(self.N)
+        self.buf = np.zeros((self.N, n_paths))
+        self.S = np.zeros(n_paths)
+        self.Fhat = np.zeros(n_paths)
+
+    @property
+    def dc_gain(self) -> float:
+        """Static gain of the realized filter, ``(1 - e^{-gamma T})/(gamma T)``."""
+        return float(self.gain * self.powers.sum())
+
+    def start(self, x0, xhat0, u0):
+        f0 = self.design.plant.k_c * (u0 - xhat0)
+        self.buf[:] = f0
+        self.S = f0 * self.powers.sum()
+        self.Fhat = self.gain * self.S
+
+    def update(self, y, u_prev):
+        i = y.k % self.N
+        old = self.buf[i].copy()
+        self.buf[i] = y.F_m
+        if i == 0:
+            idx = (y.k - np.arange(self.N)) % self.N
+            self.S = self.powers @ self.buf[idx]
+        else:
+            self.S = self.r * self.S + y.F_m - self.rN * old
+        self.Fhat = self.gain * self.S
+        return u_prev - self.Fhat / self.design.plant.k_c
+
+
+class AnalysisEstimator(Estimator):
+    """``xhat - x`` decays exactly as ``exp(-gamma_ft t)`` (the paper's analysis)."""
+
+    def update(self, y, u_prev):
+        d = self.design
+        return y.x + d.initial.dxhat0 * math.exp(-d.controller.gamma_ft * y.t)
+
+
+class IdealEstimator(Estimator):
+    """``xhat = x``."""
+
+    def update(self, y, u_prev):
+        return y.x.copy()
+
+
+def loop_root_count(rhs: np.ndarray, *, K: float, A: float, a: float) -> np.ndarray:
+    """Number of real solutions ``y`` of ``K y - A sin(2 pi y/a) = rhs`` (``K > 0``).
+
+    Closed form: with ``rho = K a/(2 pi A)``, the function is monotone when
+    ``rho >= 1`` (one root); otherwise it decreases on
+    ``(j a - y1, j a + y1)``, ``y1 = a arccos(rho)/(2 pi)``, over the values
+    ``K j a +- H``, ``H = A sqrt(1 - rho^2) - K y1``, and the count is
+    ``1 + 2 #{j : |rhs - K j a| < H}`` (generic ``rhs``).
+    """
+    rhs = np.asarray(rhs, dtype=float)
+    rho = K * a / (2.0 * math.pi * A) if A > 0 else math.inf
+    if rho >= 1.0:
+        return np.ones(rhs.shape, dtype=np.int64)
+    y1 = a * math.acos(rho) / (2.0 * math.pi)
+    H = A * math.sqrt(1.0 - rho * rho) - K * y1
+    period = K * a
+    hi = np.floor((rhs + H) / period)
+    lo = np.ceil((rhs - H) / period)
+    return (1 + 2 * np.maximum(hi - lo + 1, 0)).astype(np.int64)
+
+
+class PaperLaw(Law):
+    """The paper's ``Real-time feedback control`` with nominal parameters."""
+
+    def __init__(self, design: Design, *, Ts: float, n_paths: int):
+        super().__init__(design, Ts=Ts, n_paths=n_paths)
+        p = design.plant
+        self.F_mean = p.F_f0 + p.F_f1 * math.log(design.motion.v_star / p.v_1)
+        self.q = np.zeros(n_paths)
+        self.e_prev = np.zeros(n_paths)
+
+    def _u(self, t, xhat, e):
+        d = self.design
+        p, c = d.plant, d.controller
+        lattice = p.F_f2 * np.sin(2.0 * math.pi * xhat / p.a)
+        return d.motion.v_star * t + (self.F_mean + lattice - c.k_x * e - c.k_I * self.q) / p.k_c
+
+    def start(self, xhat0):
+        self.q = np.zeros(self.n_paths)
+        self.e_prev = np.asarray(xhat0, dtype=float).copy()
+        return self._u(0.0, xhat0, self.e_prev)
+
+    def control(self, k, t, xhat):
+        e = xhat - self.design.motion.v_star * t
+        self.q = self.q + 0.5 * self.Ts * (self.e_prev + e)
+        self.e_prev = e
+        return self._u(t, xhat, e)
+
+    def loop_roots(self, t: float, Fhat: np.ndarray) -> np.ndarray:
+        """Roots of the simultaneous estimator/law equation at this sample (call before :meth:`control`).
+
+        With ``q_k = q_{k-1} + Ts (e_{k-1} + xhat - x*)/2`` the equation
+        ``k_c xhat = k_c u(xhat) - Fhat`` reads
+        ``K xhat - F_f2 sin(2 pi xhat/a) = K x* + F_mean - k_I (q_{k-1} + Ts e_{k-1}/2) - Fhat``
+        with ``K = k_c + k_x + k_I Ts/2``.
+        """
+        d = self.design
+        p, c = d.plant, d.controller
+        K = p.k_c + c.k_x + 0.5 * self.Ts * c.k_I
+        rhs = K * d.motion.v_star * t + self.F_mean - c.k_I * (self.q + 0.5 * self.Ts * self.e_prev) - Fhat
+        return loop_root_count(rhs, K=K, A=p.F_f2, a=p.a)
+
+
+class SampledController(Controller):
+    """An estimator and a law, sampled at ``Ts`` with zero-order hold."""
+
+    def __init__(self, design: Design, estimator: Estimator, law: Law):
+        self.design = design
+        self.est = estimator
+        self.law = law
+        self.n_paths = estimator.n_paths
+        self._xhat = np.zeros(self.n_paths)
+        self._u = np.zeros(self.n_paths)
+        self.roots_max = np.ones(self.n_paths, dtype=np.int64)
+        self.nonunique = np.zeros(self.n_paths, dtype=np.int64)
+        self.samples = 0
+        self._check_loop = estimator.uses_control and hasattr(law, "loop_roots")
+
+    def start(self, x0):
+        xhat0 = x0 + self.design.initial.dxhat0
+        u0 = self.law.start(xhat0)
+        self.est.start(x0, xhat0, u0)
+        self._xhat, self._u = xhat0, u0
+        return u0
+
+    def sample(self, y):
+        xhat = self.est.update(y, self._u)
+        if self._check_loop:
+            roots = self.law.loop_roots(y.t, self.est.Fhat)
+            np.maximum(self.roots_max, roots, out=self.roots_max)
+            self.nonunique += roots > 1
+        u = self.law.control(y.k, y.t, xhat)
+        self.samples += 1
+        self._xhat, self._u = xhat, u
+        return u
+
+    @property
+    def xhat(self):
+        return self._xhat
+
+    def report(self):
+        if not self._check_loop:
+            return {}
+        frac = self.nonunique / max(self.samples, 1)
+        return {"loop_roots_max": self.roots_max.copy(), "loop_nonunique_fraction": frac}
+
+
+class OpenLoop(Controller):
+    """``u = v* t`` exactly (a ramp, not a staircase)."""
+
+    feedback = False
+
+    def __init__(self, design: Design, *, Ts: float, n_paths: int):
+        self.design = design
+        self.n_paths = n_paths
+        self.u_rate = design.motion.v_star
+
+    def start(self, x0):
+        return np.zeros(self.n_paths)
+
+    def sample(self, y):
+        return np.full(self.n_paths, self.design.motion.v_star * y.t)
+
+
+ControllerFactory = Callable[..., Controller]
+
+
+def _paired(est_cls: type[Estimator], law_cls: type[Law]) -> ControllerFactory:
+    def make(design: Design, *, Ts: float, n_paths: int) -> Controller:
+        return SampledController(
+            design, est_cls(design, Ts=Ts, n_paths=n_paths), law_cls(design, Ts=Ts, n_paths=n_paths)
+        )
+
+    make.__doc__ = f"{est_cls.__name__} + {law_cls.__name__}, sampled with zero-order hold."
+    return make
+
+
+#: Controller factories by name: ``factory(design, *, Ts, n_paths) -> Controller``.
+CONTROLLERS: dict[str, ControllerFactory] = {
+    "open-loop": OpenLoop,
+    "paper": _paired(PaperEstimator, PaperLaw),
+    "analysis": _paired(AnalysisEstimator, PaperLaw),
+    "ideal": _paired(IdealEstimator, PaperLaw),
+}
+
+
+def register_controller(name: str, factory: ControllerFactory | None = None, *, estimator=None, law=None):
+    """Register a controller under ``name``.
+
+    Either pass a ``factory(design, *, Ts, n_paths) -> Controller``, or an
+    ``estimator`` class and a ``law`` class (subclasses of :class:`Estimator`
+    and :class:`Law`; ``law`` defaults to :class:`PaperLaw`).
+
+    Returns
+    -------
+    callable
+        The registered factory.
+    """
+    if factory is None:
+        if estimator is None:
+            raise TypeError("register_controller needs a factory or an estimator class")
+        factory = _paired(estimator, law or PaperLaw)
+    elif estimator is not None or law is not None:
+        raise TypeError("pass either a factory or estimator/law classes, not both")
+    if not callable(factory):
+        raise TypeError(f"controller factory for {name!r} is not callable")
+    CONTROLLERS[name] = factory
+    return factory

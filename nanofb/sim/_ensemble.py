@@ -1,0 +1,272 @@
+"""``simulate``: ensembles of the nonlinear SDE with a sampled-data controller."""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+
+import numpy as np
+
+from .._params import Design, DesignError
+from ._controllers import CONTROLLERS, Measurement, PaperEstimator, SampledController
+from ._friction import FRICTION_LAWS
+from ._integrators import INTEGRATORS, MODELS, StepControl
+from ._kernel import (
+    IP_BASE,
+    IP_FRIC,
+    IP_LEVELS,
+    IP_MODEL,
+    IP_NSUB,
+    IP_SCHEME,
+    IP_SEED,
+    N_COUNTS,
+    N_IP,
+    advance,
+    workspace,
+)
+from ._result import SimResult, build_dataset
+from ._steps import (
+    FP_A,
+    FP_DPHI,
+    FP_DT,
+    FP_F0,
+    FP_F1,
+    FP_F2,
+    FP_KC,
+    FP_M,
+    FP_NOISELIN,
+    FP_SIG,
+    FP_SIGETA,
+    FP_STIFF,
+    FP_TOLV,
+    FP_TOLX,
+    FP_V1,
+    FP_VFLOOR,
+    FP_VMAX,
+    FP_VS,
+    FP_XMAX,
+    N_FP,
+)
+
+__all__ = ["simulate"]
+
+
+def _multiple(value: float, unit: float, key: str, what: str) -> int:
+    n = value / unit
+    k = int(round(n))
+    if k < 1 or abs(n - k) > 1e-9 * max(n, 1.0):
+        raise DesignError(key, f"{what} = {value:g} s must be a positive multiple of {unit:g} s")
+    return k
+
+
+def _pick(registry: dict, name, key: str):
+    if name not in registry:
+        raise DesignError(key, f"unknown {key} {name!r}; known: {', '.join(registry)}")
+    return registry[name]
+
+
+def _progress_enabled(progress: bool) -> bool:
+    return bool(progress) and not os.environ.get("NANOFB_NO_PROGRESS")
+
+
+def simulate(
+    design: Design,
+    *,
+    controller: str = "paper",
+    t_end: float = 20.0,
+    n_paths: int = 20,
+    seed: int = 0,
+    dt: float | None = None,
+    model: str = "inertial",
+    friction: str = "smooth",
+    save_every: float | None = None,
+    Ts: float | None = None,
+    progress: bool = True,
+    scheme: str = "exponential",
+    step: StepControl | None = None,
+    brownian_dt: float | None = None,
+) -> SimResult:
+    """Simulate an ensemble of paths of the plant under a sampled-data controller.
+
+    Parameters
+    ----------
+    design : Design
+        Plant (the true plant ``design.true_plant()`` is integrated), motion,
+        controller gains, uncertainty and initial state.
+    controller : str
+        A key of :data:`CONTROLLERS` (``open-loop``, ``paper``, ``analysis``, ``ideal``).
+    t_end : float
+        Duration [s], a multiple of ``Ts``.
+    n_paths : int
+        Number of independent paths.
+    seed : int
+        Non-negative seed; with the same seed, root step and nodes every
+        random number is the same whatever the thread count.
+    dt : float or None
+        Base step [s], ``Ts / n`` for an integer ``n``; default ``Ts/10``.
+    model : str
+        ``inertial`` or ``overdamped``.
+    friction : str
+        A key of :data:`FRICTION_LAWS` (``smooth``, ``paper``, ``linear``).
+    save_every : float or None
+        Output interval [s], a multiple of ``Ts``; default about 1000 outputs.
+    Ts : float or None
+        Controller sample period [s]; default ``T/100``.
+    progress : bool
+        Show a tqdm bar (also off when ``NANOFB_NO_PROGRESS`` is set).
+    scheme : str
+        A key of :data:`INTEGRATORS`.
+    step : StepControl or None
+        Refinement tolerances and limits (default ``StepControl()``).
+    brownian_dt : float or None
+        Root step of the Brownian tree, ``dt * 2**b``; default ``dt``. Runs
+        with the same ``brownian_dt`` and seed follow the same Brownian path,
+        whatever their ``dt`` (used for strong convergence).
+
+    Returns
+    -------
+    SimResult
+        The ensemble, backed by an :class:`xarray.Dataset`.
+    """
+    if not isinstance(design, Design):
+        raise TypeError(f"design must be a Design, got {type(design).__name__}")
+    factory = _pick(CONTROLLERS, controller, "controller")
+    law = _pick(FRICTION_LAWS, friction, "friction")
+    sch = _pick(INTEGRATORS, scheme, "scheme")
+    model_code = _pick(MODELS, model, "model")
+    if model not in sch.models:
+        raise DesignError("scheme", f"scheme {scheme!r} does not support the {model} model")
+    if isinstance(n_paths, bool) or not isinstance(n_paths, int | np.integer) or n_paths < 1:
+        raise DesignError("n_paths", f"must be a positive integer, got {n_paths!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**63:
+        raise DesignError("seed", f"must be an integer in [0, 2**63), got {seed!r}")
+    for key, val in (("t_end", t_end), ("dt", dt), ("Ts", Ts), ("save_every", save_every),
+                     ("brownian_dt", brownian_dt)):
+        if val is not None and (isinstance(val, bool) or not isinstance(val, int | float)
+                                or not math.isfinite(val) or val <= 0):
+            raise DesignError(key, f"must be a positive number of seconds, got {val!r}")
+    step = step or StepControl()
+    if not isinstance(step, StepControl):
+        raise TypeError("step must be a StepControl")
+    n_paths, seed = int(n_paths), int(seed)
+
+    Ts = float(Ts) if Ts is not None else design.controller.T / 100.0
+    dt = float(dt) if dt is not None else Ts / 10.0
+    n_sub = _multiple(Ts, dt, "dt", "Ts")
+    n_samples = _multiple(float(t_end), Ts, "t_end", "t_end")
+    bdt = float(brownian_dt) if brownian_dt is not None else dt
+    ratio = bdt / dt
+    base = int(round(math.log2(ratio))) if ratio >= 1 else -1
+    if base < 0 or abs(ratio - 2.0**base) > 1e-9 * ratio:
+        raise DesignError("brownian_dt", f"must be dt * 2**b for an integer b >= 0 (dt = {dt:g} s)")
+    if base + step.max_level > 60:
+        raise DesignError("step.max_level", "brownian_dt/dt and max_level together exceed 60 levels")
+    stride = (_multiple(float(save_every), Ts, "save_every", "save_every") if save_every is not None
+              else max(1, int(round(n_samples / 1000))))
+    if n_samples % stride:
+        raise DesignError("save_every", f"t_end = {t_end:g} s must be a multiple of save_every")
+    n_save = n_samples // stride + 1
+
+    tp = design.true_plant()
+    vs = design.motion.v_star
+    fp = np.zeros(N_FP)
+    fp[FP_KC], fp[FP_M], fp[FP_F0], fp[FP_F1], fp[FP_F2] = tp.k_c, tp.m, tp.F_f0, tp.F_f1, tp.F_f2
+    fp[FP_V1], fp[FP_A] = tp.v_1, tp.a
+    fp[FP_DPHI] = design.uncertainty.Dphi if design.uncertainty is not None else 0.0
+    fp[FP_SIG], fp[FP_VS] = math.sqrt(tp.D_xi), vs
+    fp[FP_TOLX], fp[FP_TOLV] = step.tol_x, step.tol_v
+    fp[FP_VFLOOR] = step.v_floor if step.v_floor is not None else vs
+    fp[FP_VMAX], fp[FP_XMAX], fp[FP_SIGETA] = step.v_max, step.x_max, math.sqrt(tp.D_eta / Ts)
+    fp[FP_DT], fp[FP_STIFF], fp[FP_NOISELIN] = dt, step.stiff, step.noise_lin
+    ip = np.zeros(N_IP, dtype=np.int64)
+    ip[IP_SCHEME], ip[IP_MODEL], ip[IP_FRIC] = sch.code, model_code, law.code
+    ip[IP_BASE], ip[IP_LEVELS], ip[IP_NSUB], ip[IP_SEED] = base, step.max_level, n_sub, seed
+
+    v0 = design.v0
+    if law.name == "paper" and model == "inertial" and not v0 > 0:
+        raise DesignError("initial.v0", "the paper friction law needs v0 > 0")
+    ctrl = factory(design, Ts=Ts, n_paths=n_paths)
+    P = n_paths
+    x = np.full(P, design.initial.x0)
+    v = np.full(P, v0)
+    status = np.zeros(P, dtype=np.int64)
+    tfail = np.full(P, np.nan)
+    counts = np.zeros((P, N_COUNTS), dtype=np.int64)
+    fint = np.zeros(P)
+    eta = np.zeros(P)
+    ws, wi = workspace(P)
+    out = {k: np.empty((P, n_save)) for k in ("x", "v", "v_avg", "u", "xhat", "F_p")}
+    u = np.asarray(ctrl.start(x.copy()), dtype=float)
+    if model == "overdamped":
+        from ._steps import slaved_velocity
+
+        v[:] = [slaved_velocity(xi, ui, law.code, fp) for xi, ui in zip(x, u, strict=True)]
+
+    def store(i: int, x_prev: np.ndarray) -> None:
+        out["x"][:, i] = x
+        out["v"][:, i] = v
+        out["v_avg"][:, i] = v if i == 0 else (x - x_prev) / (stride * Ts)
+        out["u"][:, i] = u
+        out["xhat"][:, i] = ctrl.xhat
+        out["F_p"][:, i] = tp.k_c * (u - x)
+
+    wall0 = time.perf_counter()
+    store(0, x)
+    bar = None
+    if _progress_enabled(progress):
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=n_samples, desc=f"simulate {controller}", unit="sample", leave=False)
+    step_size = max(1, n_samples // 200)
+    x_prev = x.copy()
+    u_rate = float(ctrl.u_rate)
+    if ctrl.feedback:
+        for k in range(n_samples):
+            advance(x, v, status, tfail, counts, u, u_rate, k * n_sub, k, 1, fp, ip, fint, eta, ws, wi)
+            u = np.asarray(ctrl.sample(Measurement(k + 1, (k + 1) * Ts, fint + eta, x.copy())), dtype=float)
+            if (k + 1) % stride == 0:
+                store((k + 1) // stride, x_prev)
+                x_prev = x.copy()
+            if bar is not None and (k + 1) % step_size == 0:
+                bar.update(step_size)
+    else:
+        for i in range(1, n_save):
+            k = (i - 1) * stride
+            advance(x, v, status, tfail, counts, u, u_rate, k * n_sub, k, stride, fp, ip, fint, eta, ws, wi)
+            u = np.asarray(ctrl.sample(Measurement(k + stride, (k + stride) * Ts, fint + eta, x.copy())),
+                           dtype=float)
+            store(i, x_prev)
+            x_prev = x.copy()
+            if bar is not None:
+                bar.update(stride)
+    if bar is not None:
+        bar.close()
+    wall = time.perf_counter() - wall0
+
+    diag = {"steps": counts[:, 0], "splits": counts[:, 1], "unresolved": counts[:, 2],
+            "lattice_frozen": counts[:, 3]}
+    diag.update(ctrl.report())
+    info = {
+        "design": design.name,
+        "controller": controller,
+        "model": model,
+        "friction": friction,
+        "scheme": scheme,
+        "dt": dt,
+        "Ts": Ts,
+        "brownian_dt": bdt,
+        "seed": seed,
+        "t_end": n_samples * Ts,
+        "n_paths": P,
+        "wall_time_s": wall,
+        "step": step,
+        "v_floor": fp[FP_VFLOOR],
+    }
+    if isinstance(ctrl, SampledController) and isinstance(ctrl.est, PaperEstimator):
+        info["filter_dc_gain"] = ctrl.est.dc_gain
+        c = design.controller
+        info["loop_unique_for_all_inputs"] = int(2 * math.pi * design.plant.F_f2 / design.plant.a
+                                                 <= design.plant.k_c + c.k_x)
+    ds = build_dataset(out, np.arange(n_save) * stride * Ts, vs, status, tfail, diag, info)
+    return SimResult(ds)

@@ -1,0 +1,153 @@
+"""Friction laws of the plant: the paper's, a smooth odd regularization, the linearized one.
+
+Every law gives the mean friction force ``F(v)`` [nN] (positive opposes
+positive velocity), its slope ``F'(v)`` and curvature ``F''(v)``, and the
+inverse ``V(F)`` (the velocity at which friction equals a force, used for the
+slaved velocity of stiff steps and for the overdamped model).
+
+``paper``
+    ``F = F_f0 + F_f1 ln(v/v_1)``, defined for ``v > 0`` only. A path that
+    needs ``v <= 0`` is stopped and flagged (reason ``v<=0``). Note that as
+    ``v -> 0+`` the law makes friction *push forward* without bound, so a
+    deterministic path never reaches ``v = 0``; only noise or a numerical
+    overshoot does.
+``smooth`` (default)
+    ``F = F_f1 asinh(v / v_r)``, ``v_r = 2 v_1 exp(-F_f0/F_f1)``: the
+    rate-and-state regularization of Rice & Ben-Zion (1996) and Lapusta et al.
+    (2000), the form a thermally activated (Eyring) process gives. It is odd,
+    smooth and strictly increasing, and for ``v > 0``
+    ``0 <= F_smooth - F_paper = F_f1 ln((1 + sqrt(1 + t^2))/2) <= F_f1 t^2/4``
+    with ``t = v_r/v``. For the paper's parameters (``v_r = 9.1e-5 nm/s``)
+    the difference is below ``1e-6 F_f1`` for ``v >= 0.05 nm/s`` and below
+    ``2.3e-10 nN`` at ``v = v* = 3 nm/s``: see :func:`smooth_tolerance`.
+``linear``
+    ``F = F_f0 + F_f1 ln(v*/v_1) + (F_f1/v*) (v - v*)``: the paper's law
+    linearized at the desired velocity ``v*``, for exact validation against
+    linear theory.
+
+References
+----------
+J. R. Rice, Y. Ben-Zion, "Slip complexity in earthquake fault models",
+PNAS 93 (1996). N. Lapusta, J. R. Rice, Y. Ben-Zion, G. Zheng, "Elastodynamic
+analysis for slow tectonic loading ...", J. Geophys. Res. 105 (2000).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+__all__ = ["FrictionLaw", "FRICTION_LAWS", "friction_force", "smooth_tolerance"]
+
+PAPER, SMOOTH, LINEAR = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class FrictionLaw:
+    """A selectable friction law (the kernel dispatches on ``code``)."""
+
+    name: str
+    code: int
+    description: str
+    defined_for_negative_v: bool
+
+    def __post_init__(self) -> None:
+        if self.code not in (PAPER, SMOOTH, LINEAR):
+            raise ValueError(f"friction law {self.name!r}: unknown kernel code {self.code}")
+
+
+FRICTION_LAWS: dict[str, FrictionLaw] = {
+    "paper": FrictionLaw("paper", PAPER, "F_f0 + F_f1 ln(v/v_1), v > 0 only (stop and flag v <= 0)", False),
+    "smooth": FrictionLaw("smooth", SMOOTH, "F_f1 asinh(v/v_r), v_r = 2 v_1 exp(-F_f0/F_f1) (odd)", True),
+    "linear": FrictionLaw("linear", LINEAR, "paper law linearized at v*", True),
+}
+
+
+@njit(cache=True)
+def fric(code, v, F0, F1, v1, vs):
+    """Friction force, slope and curvature ``(F, F', F'')`` at velocity ``v``.
+
+    For ``code == PAPER`` the caller guarantees ``v > 0``.
+    """
+    if code == PAPER:
+        return F0 + F1 * math.log(v / v1), F1 / v, -F1 / (v * v)
+    if code == SMOOTH:
+        lr = math.log(2.0 * v1) - F0 / F1  # log of v_r
+        av = abs(v)
+        if av > 0.0 and math.log(av) > lr:
+            t = math.exp(lr - math.log(av))
+            r = math.sqrt(1.0 + t * t)
+            mag = F0 + F1 * math.log(av / v1) + F1 * math.log(0.5 * (1.0 + r))
+            d1 = F1 / (av * r)
+            d2 = -F1 / (av * av * r * r * r)
+            return (mag if v > 0 else -mag), d1, (d2 if v > 0 else -d2)
+        vr = math.exp(lr)
+        z = v / vr
+        r = math.sqrt(1.0 + z * z)
+        return F1 * math.asinh(z), F1 / (vr * r), -F1 * z / (vr * vr * r * r * r)
+    # LINEAR
+    return F0 + F1 * math.log(vs / v1) + F1 / vs * (v - vs), F1 / vs, 0.0
+
+
+@njit(cache=True)
+def fric_inv(code, F, F0, F1, v1, vs):
+    """Velocity at which the friction force equals ``F`` (huge values are capped at 1e300)."""
+    if code == PAPER:
+        e = (F - F0) / F1
+        return v1 * math.exp(min(e, 690.0))
+    if code == SMOOTH:
+        e = abs(F) / F1
+        if e < 1.0:
+            vr = math.exp(math.log(2.0 * v1) - F0 / F1)
+            return vr * math.sinh(F / F1)
+        # v_r sinh(e) = v_1 exp((|F| - F_f0)/F_f1) (1 - exp(-2e)), overflow-free
+        mag = v1 * math.exp(min((abs(F) - F0) / F1, 690.0)) * (1.0 - math.exp(-2.0 * e))
+        return mag if F > 0 else -mag
+    return vs + (F - F0 - F1 * math.log(vs / v1)) * vs / F1
+
+
+@njit(cache=True)
+def _force_array(code, v, F0, F1, v1, vs):
+    out = np.empty((3, v.shape[0]))
+    for i in range(v.shape[0]):
+        out[0, i], out[1, i], out[2, i] = fric(code, v[i], F0, F1, v1, vs)
+    return out
+
+
+def friction_force(name: str, v, *, F_f0: float, F_f1: float, v_1: float, v_star: float) -> np.ndarray:
+    """Evaluate a friction law (vectorized, for inspection and tests).
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`FRICTION_LAWS`.
+    v : array_like
+        Velocities [nm/s] (> 0 for ``paper``).
+    F_f0, F_f1 : float
+        Friction parameters [nN].
+    v_1, v_star : float
+        Reference and desired velocity [nm/s].
+
+    Returns
+    -------
+    numpy.ndarray
+        Array of shape ``(3,) + v.shape``: ``F``, ``dF/dv``, ``d2F/dv2``.
+    """
+    law = FRICTION_LAWS[name]
+    v = np.asarray(v, dtype=float)
+    if law.code == PAPER and np.any(v <= 0):
+        raise ValueError("the paper's friction law is defined for v > 0 only")
+    out = _force_array(law.code, v.ravel(), float(F_f0), float(F_f1), float(v_1), float(v_star))
+    return out.reshape((3,) + v.shape)
+
+
+def smooth_tolerance(v_min: float, *, F_f0: float, F_f1: float, v_1: float) -> float:
+    """Bound on ``|F_smooth - F_paper|`` [nN] for all ``v >= v_min``.
+
+    The bound is ``F_f1 t^2/4`` with ``t = 2 v_1 exp(-F_f0/F_f1) / v_min``.
+    """
+    t = 2.0 * v_1 * math.exp(-F_f0 / F_f1) / v_min
+    return F_f1 * t * t / 4.0

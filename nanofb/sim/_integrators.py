@@ -1,0 +1,121 @@
+"""Integration schemes, models and the step-size control settings.
+
+Schemes (``INTEGRATORS``)
+    ``exponential`` (default): local linearization (exponential Rosenbrock-
+    Euler) of friction and lattice force at the current state, exact
+    Gaussian update of the linearized spring-mass-damper over the step. Stiff
+    steps (``h F'(v)/m > stiff``) linearize friction at the slaved velocity
+    ``V(F_ext)`` instead of the current one, which makes the scheme
+    asymptotic-preserving: as ``m/h -> 0`` it becomes the exponential Euler
+    step of the overdamped model.
+    ``euler``: Euler-Maruyama, for comparison (unstable once ``h F'/m > 2``).
+    ``implicit``: drift-implicit Euler (inertial model only), for comparison.
+Models (``MODELS``)
+    ``inertial``: the paper's equations; ``overdamped``: the ``m -> 0`` limit
+    (see ``docs/simulator.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+from .._params import DesignError
+
+__all__ = ["Scheme", "INTEGRATORS", "MODELS", "StepControl"]
+
+
+@dataclass(frozen=True)
+class Scheme:
+    """A kernel integration scheme and what is known about it."""
+
+    name: str
+    code: int
+    models: tuple[str, ...]
+    strong_order: str
+    weak_order: str
+    description: str
+
+
+INTEGRATORS: dict[str, Scheme] = {
+    "exponential": Scheme(
+        "exponential",
+        0,
+        ("inertial", "overdamped"),
+        "1 (additive noise; measured, tests/test_sim_convergence.py)",
+        "1; exact in law for linear drift at any step",
+        "local linearization + exact Ornstein-Uhlenbeck step of the linearized oscillator",
+    ),
+    "euler": Scheme(
+        "euler", 1, ("inertial", "overdamped"), "1 (additive noise)", "1",
+        "Euler-Maruyama (explicit); unstable for h F'(v)/m > 2",
+    ),
+    "implicit": Scheme(
+        "implicit", 2, ("inertial",), "1 (additive noise)", "1",
+        "drift-implicit Euler, Newton in v; damps the velocity variance at large steps",
+    ),
+}
+
+#: Models and their kernel codes.
+MODELS: dict[str, int] = {"inertial": 0, "overdamped": 1}
+
+
+@dataclass(frozen=True)
+class StepControl:
+    """Adaptive refinement and divergence limits of the kernel.
+
+    A step of length ``h`` is split in two (Brownian bridge) while the
+    prediction of the step from its Brownian increment alone violates a
+    criterion and fewer than ``max_level`` splits have been made below the base
+    step. Criteria: displacement ``|dx| <= tol_x a`` (lattice force resolved,
+    when ``F_f2 > 0``); velocity change away from the friction linearization
+    point ``<= tol_v (|v_ref| + v_floor)``; for the ``paper`` law the predicted
+    velocity stays positive.
+
+    Parameters
+    ----------
+    tol_x : float
+        Largest displacement per step as a fraction of the lattice constant.
+    tol_v : float
+        Largest relative velocity change per step.
+    v_floor : float or None
+        Velocity scale [nm/s] below which changes count as ``tol_v v_floor``;
+        None means ``v*``.
+    max_level : int
+        Largest number of bisections below the base step (0 disables refinement).
+    stiff : float
+        ``h F'(v)/m`` above which the velocity is treated as relaxed within
+        the step (friction linearized at the slaved velocity).
+    noise_lin : float
+        The slaved-velocity linearization is used only when the velocity
+        spread it implies, ``sqrt(D_xi/(2 m F'))``, is below
+        ``noise_lin (|V| + v_floor)``.
+    v_max : float
+        ``|v|`` [nm/s] beyond which a path is stopped as diverged.
+    x_max : float
+        ``|x - v* t|`` [nm] beyond which a path is stopped as diverged.
+    """
+
+    tol_x: float = 0.1
+    tol_v: float = 0.2
+    v_floor: float | None = None
+    max_level: int = 20
+    stiff: float = 5.0
+    noise_lin: float = 0.5
+    v_max: float = 1e11
+    x_max: float = 1e9
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            val = getattr(self, f.name)
+            key = f"step.{f.name}"
+            if f.name == "v_floor" and val is None:
+                continue
+            if f.name == "max_level":
+                if isinstance(val, bool) or not isinstance(val, int) or not 0 <= val <= 60:
+                    raise DesignError(key, f"must be an integer in [0, 60], got {val!r}")
+                continue
+            if isinstance(val, bool) or not isinstance(val, int | float) or not math.isfinite(val):
+                raise DesignError(key, f"must be a finite number, got {val!r}")
+            if not val > 0:
+                raise DesignError(key, f"must be > 0, got {val!r}")

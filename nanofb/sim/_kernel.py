@@ -1,0 +1,212 @@
+"""The compiled ensemble kernel: all paths over whole controller sample intervals.
+
+:func:`advance` integrates every path (``numba.prange``, one task per path,
+no shared accumulators, hence results independent of the thread count) over
+``n_int`` sample intervals of ``n_sub`` base steps each, with the control held
+(zero-order hold) or ramped, and returns per path the interval-averaged
+pushing force and the sampled measurement noise of the last interval.
+
+Brownian path and refinement
+----------------------------
+The Brownian path is a binary tree of increments per *root* step of length
+``dt * 2**b``: the root increment is ``sqrt(h_root) N(key(j, 1), ROOT)``; a node
+``hid`` of length ``h`` with increment ``dW`` splits into
+``left = dW/2 + sqrt(h)/2 N(key(j, hid), BRIDGE)`` and ``right = dW - left``
+(the Brownian bridge, Levy's construction). Base steps are the nodes at
+depth ``b``; a base step whose criterion fails is split, depth first, at most
+``L`` further levels (Gaines & Lyons 1997). The step taken on a node also
+draws two residual normals ``N(key(j, hid), RESID)`` and ``RESID + 1``.
+Runs with the same seed, root step and nodes therefore share every number.
+
+References
+----------
+J. G. Gaines, T. J. Lyons, "Variable step size control in the numerical
+solution of stochastic differential equations", SIAM J. Appl. Math. 57 (1997).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ._friction import PAPER
+from ._ou2 import WORK_LEN
+from ._rng import node_key, normal, seed_key
+from ._steps import (
+    FAIL_DIVERGED,
+    FAIL_NONFINITE,
+    FAIL_VNONPOS,
+    FP_DT,
+    FP_KC,
+    FP_SIGETA,
+    FP_VMAX,
+    FP_VS,
+    FP_XMAX,
+    OK,
+    slaved_velocity,
+    step_inertial_euler,
+    step_inertial_exp,
+    step_inertial_implicit,
+    step_overdamped_euler,
+    step_overdamped_exp,
+)
+
+# integer parameter slots
+IP_SCHEME, IP_MODEL, IP_FRIC, IP_BASE, IP_LEVELS, IP_NSUB, IP_SEED = range(7)
+N_IP = 7
+SCHEME_EXP, SCHEME_EULER, SCHEME_IMPLICIT = 0, 1, 2
+MODEL_INERTIAL, MODEL_OVERDAMPED = 0, 1
+STREAM_ROOT, STREAM_BRIDGE, STREAM_RESID, STREAM_MEAS = 0, 1, 2, 4
+# counters per path
+C_STEPS, C_SPLITS, C_UNRESOLVED, C_FROZEN = range(4)
+N_COUNTS = 4
+_MAX_STACK = 72
+
+
+@njit(cache=True)
+def _step(scheme, model, x, v, t, h, dW, u_mid, code, fp, work):
+    if model == MODEL_INERTIAL:
+        if scheme == SCHEME_EXP:
+            return step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work)
+        if scheme == SCHEME_EULER:
+            return step_inertial_euler(x, v, t, h, dW, u_mid, code, fp, work)
+        return step_inertial_implicit(x, v, t, h, dW, u_mid, code, fp, work)
+    if scheme == SCHEME_EULER:
+        return step_overdamped_euler(x, v, t, h, dW, u_mid, code, fp, work)
+    return step_overdamped_exp(x, v, t, h, dW, u_mid, code, fp, work)
+
+
+@njit(cache=True)
+def _base_increment(sk, p, n, b, dt):
+    """Brownian increment of base step ``n`` (depth ``b`` in its root) and its node id."""
+    j = n >> b
+    ib = n - (j << b)
+    hc = dt * (1 << b)
+    dw = math.sqrt(hc) * normal(node_key(sk, p, j, 1), STREAM_ROOT)
+    hid = 1
+    for lev in range(b):
+        bit = (ib >> (b - 1 - lev)) & 1
+        left = 0.5 * dw + 0.5 * math.sqrt(hc) * normal(node_key(sk, p, j, hid), STREAM_BRIDGE)
+        dw = left if bit == 0 else dw - left
+        hid = 2 * hid + bit
+        hc *= 0.5
+    return j, hid, dw
+
+
+@njit(cache=True)
+def _run_path(p, x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip, fint, eta, ws, wi):
+    scheme, model, code = ip[IP_SCHEME], ip[IP_MODEL], ip[IP_FRIC]
+    b, nlev, nsub = ip[IP_BASE], ip[IP_LEVELS], ip[IP_NSUB]
+    sk = seed_key(ip[IP_SEED])
+    dt, kc = fp[FP_DT], fp[FP_KC]
+    vmax, xmax, vstar = fp[FP_VMAX], fp[FP_XMAX], fp[FP_VS]
+    work = ws[p, :2]
+    st_dw = ws[p, 2]
+    st_hid = wi[p, 0]
+    st_lev = wi[p, 1]
+    xp, vp = x[p], v[p]
+    t0 = n0 * dt
+    Ts = nsub * dt
+    for k in range(n_int):
+        fsum = 0.0
+        for i in range(nsub):
+            n = n0 + k * nsub + i
+            j, hid, dw = _base_increment(sk, p, n, b, dt)
+            top = 0
+            st_dw[0], st_hid[0], st_lev[0] = dw, hid, 0
+            off = 0.0  # offset inside the base step, in units of dt (dyadic, exact)
+            while top >= 0:
+                dwn, hidn, lev = st_dw[top], st_hid[top], st_lev[top]
+                top -= 1
+                frac = math.ldexp(1.0, -lev)
+                h = dt * frac
+                t = (n + off) * dt
+                u_mid = u0 + u_rate * (t + 0.5 * h - t0)
+                dx, dv, rxx, rxv, rvv, refine, fail, frozen = _step(
+                    scheme, model, xp, vp, t, h, dwn, u_mid, code, fp, work
+                )
+                if fail == OK and refine and lev < nlev and top + 2 < _MAX_STACK:
+                    left = 0.5 * dwn + 0.5 * math.sqrt(h) * normal(node_key(sk, p, j, hidn), STREAM_BRIDGE)
+                    top += 1
+                    st_dw[top], st_hid[top], st_lev[top] = dwn - left, 2 * hidn + 1, lev + 1
+                    top += 1
+                    st_dw[top], st_hid[top], st_lev[top] = left, 2 * hidn, lev + 1
+                    counts[p, C_SPLITS] += 1
+                    continue
+                if fail == OK:
+                    key = node_key(sk, p, j, hidn)
+                    a0 = normal(key, STREAM_RESID) if rxx != 0.0 else 0.0
+                    a1 = normal(key, STREAM_RESID + 1) if (rxv != 0.0 or rvv != 0.0) else 0.0
+                    xn = xp + dx + rxx * a0 + rxv * a1
+                    vn = vp + dv + rvv * a1
+                    if not (math.isfinite(xn) and math.isfinite(vn)):
+                        fail = FAIL_NONFINITE
+                    elif abs(vn) > vmax or abs(xn - vstar * (t + h)) > xmax:
+                        fail = FAIL_DIVERGED
+                    elif model == 0 and code == PAPER and vn <= 0.0:
+                        fail = FAIL_VNONPOS
+                if fail != OK:
+                    status[p] = fail
+                    tfail[p] = t
+                    x[p], v[p] = xp, vp
+                    fint[p] = 0.0
+                    eta[p] = 0.0
+                    return
+                fsum += kc * (u_mid - 0.5 * (xp + xn)) * h
+                xp, vp = xn, vn
+                off += frac
+                counts[p, C_STEPS] += 1
+                if refine:
+                    counts[p, C_UNRESOLVED] += 1
+                if frozen:
+                    counts[p, C_FROZEN] += 1
+        fint[p] = fsum / Ts
+        eta[p] = fp[FP_SIGETA] * normal(node_key(sk, p, k0 + k + 1, 0), STREAM_MEAS)
+    if model == MODEL_OVERDAMPED:
+        vp = slaved_velocity(xp, u0 + u_rate * n_int * Ts, code, fp)
+    x[p], v[p] = xp, vp
+
+
+@njit(parallel=True, cache=True)
+def advance(x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip, fint, eta, ws, wi):
+    """Advance all live paths by ``n_int`` sample intervals (in place).
+
+    Parameters
+    ----------
+    x, v : float64[P]
+        State; for the overdamped model ``v`` returns the slaved velocity.
+    status : int64[P]
+        0 for live paths; a failure code once a path is stopped.
+    tfail : float64[P]
+        Start time of the failing step.
+    counts : int64[P, N_COUNTS]
+        Accepted steps, splits, steps accepted unresolved at the deepest level,
+        steps with the lattice force frozen.
+    u0 : float64[P]
+        Control at the start; ``u = u0 + u_rate (t - t_start)``.
+    u_rate : float
+        Ramp rate (``v*`` for the open loop, 0 for a zero-order hold).
+    n0, k0 : int
+        Global index of the first base step and of the first sample interval.
+    n_int : int
+        Number of sample intervals.
+    fp, ip : float64[N_FP], int64[N_IP]
+        Parameters (see ``_steps.FP_*`` and ``IP_*``).
+    fint, eta : float64[P]
+        Output: mean pushing force over the last interval and the measurement
+        noise sample at its end.
+    ws, wi : float64[P, 3, WORK], int64[P, 2, WORK]
+        Scratch space (see :func:`workspace`).
+    """
+    for p in prange(x.shape[0]):
+        if status[p] != 0:
+            continue
+        _run_path(p, x, v, status, tfail, counts, u0[p], u_rate, n0, k0, n_int, fp, ip, fint, eta, ws, wi)
+
+
+def workspace(n_paths: int) -> tuple[np.ndarray, np.ndarray]:
+    """Scratch arrays for :func:`advance` (allocated once per simulation, not per call)."""
+    n = max(_MAX_STACK, WORK_LEN)
+    return np.zeros((n_paths, 3, n)), np.zeros((n_paths, 2, n), dtype=np.int64)

@@ -1,0 +1,270 @@
+"""``SimResult``: an ensemble backed by an xarray Dataset, with statistics, plot and netCDF."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+__all__ = ["SimResult", "SimPlot", "REASONS", "build_dataset"]
+
+#: Failure code -> reason (``ok`` for a path that reached ``t_end``).
+REASONS = {0: "ok", 1: "v<=0", 2: "non-finite", 3: "diverged", 4: "newton-failed"}
+
+_VARS = {
+    "x": ("nm", "tip position"),
+    "v": ("nm/s", "tip velocity at the output time (see attrs v_meaning)"),
+    "v_avg": ("nm/s", "mean velocity over the preceding output interval (initial velocity at t = 0)"),
+    "u": ("nm", "control (stage position) applied from this time on"),
+    "xhat": ("nm", "position estimate of the controller (NaN when it has none)"),
+    "F_p": ("nN", "pushing force k_c,true (u - x)"),
+}
+_SI = {"nm": ("m", 1e-9), "nm/s": ("m/s", 1e-9), "nN": ("N", 1e-9), "s": ("s", 1.0)}
+
+_V_MEANING = {
+    "inertial": "instantaneous velocity sample at the output time: exact in law for the linearized "
+                "oscillator at any step with the exponential scheme; for euler/implicit at steps far "
+                "above m/F'(v) it is not the instantaneous velocity (use v_avg)",
+    "overdamped": "slaved velocity V(F_ext) at the output time; the overdamped model has no "
+                  "instantaneous velocity (use v_avg for the mean velocity)",
+}
+
+
+def _attr(value: Any) -> Any:
+    if isinstance(value, bool):
+        return int(value)
+    if isinstance(value, int | float | str | np.integer | np.floating):
+        return value
+    return str(value)
+
+
+def build_dataset(out, times, v_star, status, tfail, diag, info) -> xr.Dataset:
+    """Assemble the Dataset; samples after a path's failure time are NaN."""
+    P = status.shape[0]
+    dead = (status != 0)[:, None] & (times[None, :] > np.where(np.isnan(tfail), np.inf, tfail)[:, None])
+    data = {}
+    for name, (unit, desc) in _VARS.items():
+        arr = np.where(dead, np.nan, out[name])
+        data[name] = (("path", "time"), arr, {"units": unit, "long_name": desc})
+    data["x_star"] = (("time",), v_star * times, {"units": "nm", "long_name": "desired position v* t"})
+    data["status"] = (("path",), np.array([REASONS[int(s)] for s in status]), {"long_name": "path status"})
+    data["status_code"] = (("path",), status.astype(np.int64), {"long_name": "0 ok, else failure code"})
+    data["failure_time"] = (("path",), tfail, {"units": "s", "long_name": "start of the failing step"})
+    for name, arr in diag.items():
+        data[name] = (("path",), np.asarray(arr), {"long_name": name.replace("_", " ")})
+    coords = {"path": np.arange(P), "time": ("time", times, {"units": "s"})}
+    attrs = {}
+    for key, value in info.items():
+        if key == "step":
+            for f in fields(value):
+                attrs[f"step_{f.name}"] = _attr(getattr(value, f.name))
+        else:
+            attrs[key] = _attr(value)
+    attrs["v_meaning"] = _V_MEANING[info["model"]]
+    attrs["units_system"] = "nm, nN, s, kg (1 nN = 1 kg nm/s^2)"
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+@dataclass
+class SimPlot:
+    """Handle of :meth:`SimResult.plot`: the figure, its axes and the drawn lines."""
+
+    figure: Any
+    axes: np.ndarray
+    lines: list
+
+
+class SimResult:
+    """Result of :func:`nanofb.sim.simulate`.
+
+    Attributes
+    ----------
+    ds : xarray.Dataset
+        Dims ``(path, time)``: ``x, v, v_avg, u, xhat, F_p`` (internal units in
+        each variable's ``units`` attr), ``x_star(time)``, per path ``status``,
+        ``status_code``, ``failure_time`` and step counters; run settings in
+        ``ds.attrs``.
+    """
+
+    def __init__(self, ds: xr.Dataset):
+        self.ds = ds
+
+    def __repr__(self) -> str:
+        a = self.ds.attrs
+        return (f"SimResult({a['n_paths']} paths, t_end={a['t_end']:g} s, controller={a['controller']}, "
+                f"model={a['model']}, friction={a['friction']}, ok={self.n_ok})")
+
+    # ------------------------------------------------------------ status
+    @property
+    def ok(self) -> np.ndarray:
+        """Boolean mask of paths that reached ``t_end``."""
+        return self.ds["status_code"].values == 0
+
+    @property
+    def n_ok(self) -> int:
+        """Number of paths that reached ``t_end``."""
+        return int(self.ok.sum())
+
+    @property
+    def success(self) -> bool:
+        """True when every path reached ``t_end``."""
+        return bool(self.ok.all())
+
+    def status_counts(self) -> dict[str, int]:
+        """Number of paths per status."""
+        vals, cnt = np.unique(self.ds["status"].values, return_counts=True)
+        return {str(k): int(c) for k, c in zip(vals, cnt, strict=True)}
+
+    # ------------------------------------------------------------ statistics
+    def mean(self, name: str = "x") -> xr.DataArray:
+        """Ensemble mean over paths alive at each time."""
+        return self.ds[name].mean("path", skipna=True)
+
+    def var(self, name: str = "x") -> xr.DataArray:
+        """Ensemble variance (``ddof = 1``) over paths alive at each time."""
+        return self.ds[name].var("path", ddof=1, skipna=True)
+
+    def stationary(self, window: tuple[float, float] | None = None) -> dict[str, Any]:
+        """Stationary statistics over a time window, from the paths that reached ``t_end``.
+
+        The mean tracking error is the ensemble-and-time average of
+        ``x - x*``; ``sigma_x`` is the square root of the time average of the
+        ensemble variance of ``x``; standard errors come from the spread of
+        the per-path time averages across the independent paths.
+
+        Parameters
+        ----------
+        window : (float, float) or None
+            Time window [s]; default the second half of the run.
+
+        Returns
+        -------
+        dict
+            ``window_s``, ``n_paths``, ``n_times``, ``mean_error_nm`` / ``_m``,
+            ``mean_error_se_nm``, ``sigma_x_nm`` / ``_m``, ``sigma_x_se_nm``,
+            ``sigma_v_nm_per_s`` / ``_m_per_s``, ``mean_velocity_nm_per_s`` / ``_m_per_s``
+            and ``v_meaning``.
+        """
+        t = self.ds["time"].values
+        if window is None:
+            window = (0.5 * t[-1], t[-1])
+        t0, t1 = float(window[0]), float(window[1])
+        sel = (t >= t0 - 1e-12) & (t <= t1 + 1e-12)
+        ok = self.ok
+        P = int(ok.sum())
+        if P < 2 or sel.sum() < 1:
+            raise ValueError(f"stationary statistics need >= 2 surviving paths and samples in {window}")
+        e = self.ds["x"].values[ok][:, sel] - self.ds["x_star"].values[sel][None, :]
+        v = self.ds["v"].values[ok][:, sel]
+        va = self.ds["v_avg"].values[ok][:, sel]
+        per_path = e.mean(axis=1)
+        mean_err = float(per_path.mean())
+        se_mean = float(per_path.std(ddof=1) / math.sqrt(P))
+        dev2 = (e - e.mean(axis=0, keepdims=True)) ** 2 * P / (P - 1)
+        c = dev2.mean(axis=1)
+        var_x = float(c.mean())
+        sig_x = math.sqrt(var_x)
+        se_var = float(c.std(ddof=1) / math.sqrt(P))
+        sig_v = math.sqrt(float(v.var(axis=0, ddof=1).mean()))
+        mv = float(va.mean())
+        return {
+            "window_s": [t0, t1],
+            "n_paths": P,
+            "n_times": int(sel.sum()),
+            "mean_error_nm": mean_err,
+            "mean_error_m": mean_err * 1e-9,
+            "mean_error_se_nm": se_mean,
+            "var_x_nm2": var_x,
+            "var_x_se_nm2": se_var,
+            "sigma_x_nm": sig_x,
+            "sigma_x_m": sig_x * 1e-9,
+            "sigma_x_se_nm": se_var / (2 * sig_x) if sig_x > 0 else 0.0,
+            "sigma_v_nm_per_s": sig_v,
+            "sigma_v_m_per_s": sig_v * 1e-9,
+            "mean_velocity_nm_per_s": mv,
+            "mean_velocity_m_per_s": mv * 1e-9,
+            "v_meaning": self.ds.attrs["v_meaning"],
+        }
+
+    def summary(self, window: tuple[float, float] | None = None) -> dict[str, Any]:
+        """One JSON-ready dict: run settings, status counts, stationary statistics, wall time."""
+        a = self.ds.attrs
+        out = {
+            "design": a["design"], "controller": a["controller"], "model": a["model"],
+            "friction": a["friction"], "scheme": a["scheme"], "paths": int(a["n_paths"]),
+            "t_end_s": float(a["t_end"]), "dt_s": float(a["dt"]), "Ts_s": float(a["Ts"]),
+            "seed": int(a["seed"]), "status": self.status_counts(),
+            "wall_time_s": float(a["wall_time_s"]),
+            "steps_per_path": float(self.ds["steps"].mean()),
+            "unresolved_fraction": float(self.ds["unresolved"].sum() / max(int(self.ds["steps"].sum()), 1)),
+        }
+        if "loop_roots_max" in self.ds:
+            out["loop_roots_max"] = int(self.ds["loop_roots_max"].max())
+            out["loop_nonunique_fraction"] = float(self.ds["loop_nonunique_fraction"].mean())
+        try:
+            st = self.stationary(window)
+        except ValueError as exc:
+            out["stationary"] = {"error": str(exc)}
+        else:
+            out["stationary"] = {
+                "window_s": st["window_s"], "n_paths": st["n_paths"],
+                "mean_error_m": st["mean_error_m"], "mean_error_se_m": st["mean_error_se_nm"] * 1e-9,
+                "sigma_x_m": st["sigma_x_m"], "sigma_x_se_m": st["sigma_x_se_nm"] * 1e-9,
+            }
+        return out
+
+    # ------------------------------------------------------------ output
+    def to_netcdf(self, path) -> None:
+        """Write the Dataset to a netCDF4 file (h5netcdf engine)."""
+        self.ds.to_netcdf(path, engine="h5netcdf")
+
+    @classmethod
+    def from_netcdf(cls, path) -> SimResult:
+        """Read a result written by :meth:`to_netcdf`."""
+        with xr.open_dataset(path, engine="h5netcdf") as ds:
+            return cls(ds.load())
+
+    def plot(self, *, n_show: int = 5, si: bool = False) -> SimPlot:
+        """Plot tracking error, velocity and pushing force: mean, +-1 sd band and a few paths.
+
+        Parameters
+        ----------
+        n_show : int
+            Number of individual paths drawn thinly.
+        si : bool
+            Axes in SI units instead of nm, nN.
+
+        Returns
+        -------
+        SimPlot
+            Figure, axes and lines.
+        """
+        import matplotlib.pyplot as plt
+
+        t = self.ds["time"].values
+        fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 7))
+        lines = []
+        panels = [("x", "x - x*"), ("v_avg", "mean velocity"), ("F_p", "pushing force")]
+        for ax, (name, label) in zip(axes, panels, strict=True):
+            unit = self.ds[name].attrs["units"]
+            arr = self.ds[name].values
+            if name == "x":
+                arr = arr - self.ds["x_star"].values[None, :]
+            f = _SI[unit][1] if si else 1.0
+            shown_unit = _SI[unit][0] if si else unit
+            for p in range(min(n_show, arr.shape[0])):
+                lines += ax.plot(t, f * arr[p], lw=0.5, alpha=0.5, color="0.5")
+            with np.errstate(invalid="ignore"):
+                m = np.nanmean(arr, axis=0) if np.isfinite(arr).any() else np.zeros_like(t)
+                s = np.nanstd(arr, axis=0) if np.isfinite(arr).any() else np.zeros_like(t)
+            lines += ax.plot(t, f * m, color="C0", label="ensemble mean")
+            ax.fill_between(t, f * (m - s), f * (m + s), color="C0", alpha=0.2, label="+-1 sd")
+            ax.set_ylabel(f"{label} [{shown_unit}]")
+        axes[0].legend(loc="best", fontsize="small")
+        axes[-1].set_xlabel("t [s]")
+        a = self.ds.attrs
+        fig.suptitle(f"{a['design']}: {a['controller']}, {a['model']}, {a['friction']} ({self.n_ok} ok paths)")
+        return SimPlot(fig, np.asarray(axes), lines)

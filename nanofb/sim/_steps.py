@@ -1,0 +1,211 @@
+"""One-step maps of the plant for every (model, scheme): compiled, scalar, side-effect free.
+
+Each step function receives the state ``(x, v)`` at time ``t``, the step
+``h``, the Brownian increment ``dW`` of the step and the held control
+``u_mid`` (the control at the step midpoint), and returns
+
+    (dx, dv, rxx, rxv, rvv, refine, fail, frozen)
+
+The new state is ``x + dx + rxx a0 + rxv a1``, ``v + dv + rvv a1`` with two
+fresh standard normals ``a0, a1`` that are independent of ``dW`` (the part of
+the exact Gaussian step that ``dW`` does not determine). ``dx, dv`` depend
+on the noise only through ``dW``, so ``refine`` (the step-size criterion
+evaluated on them) never looks at ``a0, a1``: refining or not cannot bias
+their distribution.
+
+Parameters arrive in one float64 array ``fp`` (indices ``FP_*``).
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from ._friction import PAPER, fric, fric_inv
+from ._ou2 import MU_MAX, ou2_coeffs, phi1_real
+
+# float parameter slots
+FP_KC, FP_M, FP_F0, FP_F1, FP_F2, FP_V1, FP_A, FP_DPHI, FP_SIG, FP_VS = range(10)
+FP_TOLX, FP_TOLV, FP_VFLOOR, FP_VMAX, FP_XMAX, FP_SIGETA, FP_DT, FP_STIFF, FP_NOISELIN = range(10, 19)
+N_FP = 19
+# failure codes
+OK, FAIL_VNONPOS, FAIL_NONFINITE, FAIL_DIVERGED, FAIL_NEWTON = 0, 1, 2, 3, 4
+TWO_PI = 2.0 * math.pi
+
+
+@njit(cache=True)
+def _lattice(x, fp):
+    th = TWO_PI * x / fp[FP_A] + fp[FP_DPHI]
+    F2 = fp[FP_F2]
+    return F2 * math.sin(th), F2 * TWO_PI / fp[FP_A] * math.cos(th)
+
+
+@njit(cache=True)
+def _lin_step(h, K, cr, m, bx, bv, sm, work):
+    """Mean (incl. the dW coefficients) and residual factors of the linearized step."""
+    al, be, w, jxx, jvv, mu = ou2_coeffs(h, K, cr, m, work)
+    if mu > MU_MAX:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False
+    s = -0.5 * h * cr / m
+    dxm = h * (al * bx + be * (-s * bx + h * bv))
+    dvm = h * (al * bv + be * (-(h * K / m) * bx + s * bv))
+    qx = sm * be * h
+    qv = sm * w
+    # residual covariance / ((sigma/m)^2 h), x scaled by 1/h
+    rxx_ = jxx - be * be
+    rxv_ = 0.5 * w * w - be * w
+    rvv_ = jvv - w * w
+    sh = sm * math.sqrt(h)
+    lxx, lxv, lvv = 0.0, 0.0, 0.0
+    if rvv_ > 1e-300:
+        lvv = math.sqrt(rvv_)
+        lxv = rxv_ / lvv
+        if rxx_ > 0.0:
+            lim = math.sqrt(rxx_)
+            lxv = max(-lim, min(lim, lxv))
+            lxx = math.sqrt(max(rxx_ - lxv * lxv, 0.0))
+        else:
+            lxv = 0.0
+    elif rxx_ > 0.0:
+        lxx = math.sqrt(rxx_)
+    return dxm, dvm, qx, qv, sh * h * lxx, sh * h * lxv, sh * lvv, True
+
+
+@njit(cache=True)
+def step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work):
+    """Exponential (local-linearization) step of the inertial model."""
+    kc, m, F1, F2, a = fp[FP_KC], fp[FP_M], fp[FP_F1], fp[FP_F2], fp[FP_A]
+    F0, v1, vs, sig = fp[FP_F0], fp[FP_V1], fp[FP_VS], fp[FP_SIG]
+    vfl = fp[FP_VFLOOR]
+    L, lk = _lattice(x, fp)
+    Fext = kc * (u_mid - x) - L
+    Fv, cv, _ = fric(code, v, F0, F1, v1, vs)
+    vref, Fr, cr = v, Fv, cv
+    if h * cv / m > fp[FP_STIFF]:
+        Vs = fric_inv(code, Fext, F0, F1, v1, vs)
+        Fs, cs, _ = fric(code, Vs, F0, F1, v1, vs)
+        lim = fp[FP_NOISELIN] * (abs(Vs) + vfl)
+        if sig * sig / (2.0 * m * cs) <= lim * lim:
+            vref, Fr, cr = Vs, Fs, cs
+    f = Fext - Fr - cr * (v - vref)
+    sm = sig / m
+    frozen = False
+    ok = False
+    dxm, dvm, qx, qv, rxx, rxv, rvv = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    if F2 > 0.0:
+        dxm, dvm, qx, qv, rxx, rxv, rvv, ok = _lin_step(h, kc + lk, cr, m, v, f / m, sm, work)
+        if ok and abs(dxm + qx * dW) > a / math.pi:
+            ok = False
+    if not ok:
+        frozen = F2 > 0.0
+        dxm, dvm, qx, qv, rxx, rxv, rvv, ok = _lin_step(h, kc, cr, m, v, f / m, sm, work)
+    dx = dxm + qx * dW
+    dv = dvm + qv * dW
+    refine = abs(v + dv - vref) > fp[FP_TOLV] * (abs(vref) + vfl)
+    if F2 > 0.0 and abs(dx) > fp[FP_TOLX] * a:
+        refine = True
+    if code == PAPER and v + dv <= 0.0:
+        refine = True
+    return dx, dv, rxx, rxv, rvv, refine, OK, frozen
+
+
+@njit(cache=True)
+def step_inertial_euler(x, v, t, h, dW, u_mid, code, fp, work):
+    """Euler-Maruyama step of the inertial model (forces at the step start)."""
+    m = fp[FP_M]
+    L, _ = _lattice(x, fp)
+    Fext = fp[FP_KC] * (u_mid - x) - L
+    Fv, _, _ = fric(code, v, fp[FP_F0], fp[FP_F1], fp[FP_V1], fp[FP_VS])
+    dx = h * v
+    dv = h * (Fext - Fv) / m + fp[FP_SIG] / m * dW
+    refine = abs(dv) > fp[FP_TOLV] * (abs(v) + fp[FP_VFLOOR])
+    if fp[FP_F2] > 0.0 and abs(dx) > fp[FP_TOLX] * fp[FP_A]:
+        refine = True
+    if code == PAPER and v + dv <= 0.0:
+        refine = True
+    return dx, dv, 0.0, 0.0, 0.0, refine, OK, False
+
+
+@njit(cache=True)
+def step_inertial_implicit(x, v, t, h, dW, u_mid, code, fp, work):
+    """Drift-implicit (backward) Euler step of the inertial model, Newton in ``v``."""
+    kc, m, F0, F1, v1, vs = fp[FP_KC], fp[FP_M], fp[FP_F0], fp[FP_F1], fp[FP_V1], fp[FP_VS]
+    noise = fp[FP_SIG] * dW
+    y = v
+    vfl = fp[FP_VFLOOR]
+    conv = False
+    for _ in range(100):
+        L, lk = _lattice(x + h * y, fp)
+        Fy, cy, _ = fric(code, y, F0, F1, v1, vs)
+        G = m * (y - v) - h * (kc * (u_mid - x - h * y) - L - Fy) - noise
+        dG = m + h * (kc * h + lk * h + cy)
+        if dG <= 0.0:
+            break
+        yn = y - G / dG
+        if code == PAPER and yn <= 0.0:
+            yn = 0.1 * y
+        if abs(yn - y) <= 1e-13 * (abs(yn) + 1e-3 * vfl):
+            y = yn
+            conv = True
+            break
+        y = yn
+    if not conv:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, False, FAIL_NEWTON, False
+    dx = h * y
+    dv = y - v
+    refine = abs(dv) > fp[FP_TOLV] * (abs(v) + vfl)
+    if fp[FP_F2] > 0.0 and abs(dx) > fp[FP_TOLX] * fp[FP_A]:
+        refine = True
+    return dx, dv, 0.0, 0.0, 0.0, refine, OK, False
+
+
+@njit(cache=True)
+def slaved_velocity(x, u, code, fp):
+    """Velocity at which friction balances spring and lattice force at ``x``."""
+    L, _ = _lattice(x, fp)
+    return fric_inv(code, fp[FP_KC] * (u - x) - L, fp[FP_F0], fp[FP_F1], fp[FP_V1], fp[FP_VS])
+
+
+@njit(cache=True)
+def _od_drift(x, u_mid, code, fp):
+    kc, F0, F1, v1, vs, sig = fp[FP_KC], fp[FP_F0], fp[FP_F1], fp[FP_V1], fp[FP_VS], fp[FP_SIG]
+    L, lk = _lattice(x, fp)
+    Vs = fric_inv(code, kc * (u_mid - x) - L, F0, F1, v1, vs)
+    _, cs, c2 = fric(code, Vs, F0, F1, v1, vs)
+    K = kc + lk
+    # Ito noise-induced drift of the Smoluchowski-Kramers limit, -sig^2 c_x / (2 c^3)
+    S = sig * sig * K * c2 / (2.0 * cs**4)
+    return Vs, cs, K, S
+
+
+@njit(cache=True)
+def step_overdamped_exp(x, v, t, h, dW, u_mid, code, fp, work):
+    """Exponential Euler step of the overdamped model (``v`` is not a state)."""
+    Vs, cs, K, S = _od_drift(x, u_mid, code, fp)
+    sc = fp[FP_SIG] / cs
+    kc, F2, a = fp[FP_KC], fp[FP_F2], fp[FP_A]
+    frozen = False
+    z = -h * K / cs
+    if z > MU_MAX or abs(h * (Vs + S) * phi1_real(z) + sc * phi1_real(z) * dW) > a / math.pi:
+        frozen = F2 > 0.0
+        z = -h * kc / cs
+    p1 = phi1_real(z)
+    dx = h * p1 * (Vs + S) + sc * p1 * dW
+    r = math.sqrt(h * max(phi1_real(2.0 * z) - p1 * p1, 0.0)) * sc
+    Keff = kc if frozen else K
+    refine = abs(Keff * dx / cs) > fp[FP_TOLV] * (abs(Vs) + fp[FP_VFLOOR])
+    if F2 > 0.0 and abs(dx) > fp[FP_TOLX] * a:
+        refine = True
+    return dx, 0.0, r, 0.0, 0.0, refine, OK, frozen
+
+
+@njit(cache=True)
+def step_overdamped_euler(x, v, t, h, dW, u_mid, code, fp, work):
+    """Euler-Maruyama step of the overdamped model."""
+    Vs, cs, K, S = _od_drift(x, u_mid, code, fp)
+    dx = h * (Vs + S) + fp[FP_SIG] / cs * dW
+    refine = abs(K * dx / cs) > fp[FP_TOLV] * (abs(Vs) + fp[FP_VFLOOR])
+    if fp[FP_F2] > 0.0 and abs(dx) > fp[FP_TOLX] * fp[FP_A]:
+        refine = True
+    return dx, 0.0, 0.0, 0.0, 0.0, refine, OK, False
