@@ -18,3 +18,7 @@ from ._presets import PRESETS as PRESETS
 from ._presets import preset as preset
 
 __version__ = "0.1.0"
+from .check import CheckResult as CheckResult
+from .check import Condition as Condition
+from .check import assert_design_ok as assert_design_ok
+from .check import check_design as check_design

@@ -52,7 +52,7 @@ PRESETS: dict[str, Design] = {
 # D_xi << 2 F_f1 m v* = 3e-10 nN**2 s).
 PRESETS["weak-noise"] = replace(
     PRESETS["paper-feedback"],
-    plant=replace(_plant(15.0), D_xi=3e-12),
+    plant=replace(_plant(15.0), D_xi=2e-11),
     name="weak-noise",
 )
 

@@ -22,7 +22,9 @@ def test_paper_model_reduces_to_stationary_variances_under_the_white_noise():
 def test_paper_model_matches_the_papers_moment_equation():
     """Stationary point of `Equation of the variances and covariance` (typed from the paper)."""
     D, vs, F1, kc, kx, m = (S[k] for k in ("D_xi", "v_star", "F_f1", "k_c", "k_x", "m"))
-    M = sp.Matrix([[0, 0, 2], [0, -2 * F1 / (m * vs), -2 * (kc + kx) / m], [-(kc + kx) / m, 1, -F1 / (m * vs)]])
+    M = sp.Matrix([[0, 0, 2],
+                   [0, -2 * F1 / (m * vs), -2 * (kc + kx) / m],
+                   [-(kc + kx) / m, 1, -F1 / (m * vs)]])
     b = sp.Matrix([0, D / m**2, 0])
     Vx, Vv, Cxv = M.LUsolve(-b)
     cov = stationary_covariance("paper")
@@ -45,7 +47,8 @@ def test_full_model_against_the_spectral_integral():
     assert sp.simplify(cov.variance("dv") - sigma2 * I3(1, 0, 0)) == 0
     assert sp.simplify(cov.variance("q") - sigma2 * I3(0, 0, 1)) == 0
     # no integrator: the full model's V_x is the paper's
-    assert sp.simplify(cov.variance("dx").subs(S["k_I"], 0) - stationary_covariance("paper").variance("dx")) == 0
+    paper_vx = stationary_covariance("paper").variance("dx")
+    assert sp.simplify(cov.variance("dx").subs(S["k_I"], 0) - paper_vx) == 0
 
 
 def test_numeric_covariance_matches_scaled_numeric_lyapunov():
@@ -69,7 +72,8 @@ def test_numeric_covariance_matches_scaled_numeric_lyapunov():
         Ps = scipy.linalg.solve_continuous_lyapunov(As, -np.outer(Gs, Gs))
         P = D @ Ps @ D
         Pn = cov.numeric(v)
-        np.testing.assert_allclose(Pn, P, rtol=1e-7, atol=1e-9 * np.sqrt(np.outer(np.diag(P), np.diag(P))).max())
+        sd = np.sqrt(np.diag(P))
+        np.testing.assert_allclose(Pn, P, rtol=1e-7, atol=1e-9 * np.outer(sd, sd).max())
         assert np.all(np.linalg.eigvalsh(Pn / np.sqrt(np.outer(np.diag(Pn), np.diag(Pn)))) > -1e-12)
 
 

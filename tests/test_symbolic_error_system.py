@@ -19,7 +19,8 @@ def _random_values(rng, uncertain):
         "k_c": 10 ** rng.uniform(-1, 1), "m": 10 ** rng.uniform(-11, -8), "F_f0": rng.uniform(0, 20),
         "F_f1": 10 ** rng.uniform(-1, 1), "F_f2": 10 ** rng.uniform(-1, 1.3), "v_1": 10 ** rng.uniform(-1, 1),
         "a": 10 ** rng.uniform(-1, 0.5), "D_xi": 0.01, "D_eta": 1e-4, "v_star": 10 ** rng.uniform(-0.5, 1),
-        "k_x": 10 ** rng.uniform(-1, 1.5), "k_I": 10 ** rng.uniform(-2, 2), "T": 0.1, "gamma_ft": 10 ** rng.uniform(-1, 1),
+        "k_x": 10 ** rng.uniform(-1, 1.5), "k_I": 10 ** rng.uniform(-2, 2), "T": 0.1,
+        "gamma_ft": 10 ** rng.uniform(-1, 1),
     }
     for k in ("k_c", "F_f0", "F_f1", "F_f2", "v_1", "a"):
         v[f"D{k}"] = rng.uniform(-0.2, 0.2) * abs(v[k]) * uncertain
@@ -31,10 +32,12 @@ def _nonlinear_rhs(e, t, v):
     """Closed loop written independently in numpy, in error coordinates (dx, dv, dxhat, q)."""
     xs = v["v_star"] * t
     x, vel, xhat, q = xs + e[0], v["v_star"] + e[1], xs + e[0] + e[2], e[3]
-    u = xs + (v["F_f0"] + v["F_f1"] * np.log(v["v_star"] / v["v_1"]) + v["F_f2"] * np.sin(2 * np.pi * xhat / v["a"])
-              - v["k_x"] * (xhat - xs) - v["k_I"] * q) / v["k_c"]
+    ff = (v["F_f0"] + v["F_f1"] * np.log(v["v_star"] / v["v_1"])
+          + v["F_f2"] * np.sin(2 * np.pi * xhat / v["a"]))
+    u = xs + (ff - v["k_x"] * (xhat - xs) - v["k_I"] * q) / v["k_c"]
     kc, a = v["k_c"] + v["Dk_c"], v["a"] + v["Da"]
-    force = (kc * (u - x) - (v["F_f0"] + v["DF_f0"]) - (v["F_f1"] + v["DF_f1"]) * np.log(vel / (v["v_1"] + v["Dv_1"]))
+    force = (kc * (u - x) - (v["F_f0"] + v["DF_f0"])
+             - (v["F_f1"] + v["DF_f1"]) * np.log(vel / (v["v_1"] + v["Dv_1"]))
              - (v["F_f2"] + v["DF_f2"]) * np.sin(2 * np.pi * x / a + v["Dphi"]))
     return np.array([vel - v["v_star"], force / v["m"], -v["gamma_ft"] * e[2], xhat - xs])
 
@@ -202,3 +205,10 @@ def test_lattice_phases():
     ph = lattice_phases(v, np.array([0.0, 60.0]))
     np.testing.assert_allclose(ph["theta"], 2 * np.pi * np.array([0, 60]) / 0.25)
     np.testing.assert_allclose(ph["theta_p"], 2 * np.pi * np.array([0, 60]) / 0.26 + v["Dphi"])
+
+
+def test_symbols_cover_every_design_value():
+    keys = set(PRESETS["paper-uncertain"].values())
+    assert keys | {"theta", "theta_p"} == set(SYMBOLS)
+    assert SYMBOLS["m"].is_positive and SYMBOLS["k_I"].is_nonnegative and SYMBOLS["Da"].is_real
+    assert SYMBOLS["Da"].is_positive is None

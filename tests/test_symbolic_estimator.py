@@ -30,8 +30,10 @@ def test_transfer_function_against_quadrature():
     for T, g in [(0.1, 1.0), (0.02, 30.0), (1.0, 0.2)]:
         v = {"T": T, "gamma_ft": g}
         for s in [0.0 + 1e-9, 3.0, 7.0j, 2.0 + 40.0j]:
-            re = scipy.integrate.quad(lambda t: (_kernel(t, v) * np.exp(-s * t)).real, 0, T, limit=200)[0]
-            im = scipy.integrate.quad(lambda t: (_kernel(t, v) * np.exp(-s * t)).imag, 0, T, limit=200)[0]
+            def f(t, s=s, v=v):
+                return _kernel(t, v) * np.exp(-s * t)
+            re = scipy.integrate.quad(lambda t, f=f: f(t).real, 0, T, limit=200)[0]
+            im = scipy.integrate.quad(lambda t, f=f: f(t).imag, 0, T, limit=200)[0]
             assert complex(H(s, T, g)) == pytest.approx(re + 1j * im, rel=1e-9, abs=1e-12)
 
 
@@ -69,7 +71,7 @@ def test_measurement_noise_against_quadrature_and_sampling():
     f = numeric_function(estimator_noise())
     for T, g in [(0.1, 1.0), (0.01, 50.0), (0.1, 0.0)]:
         v = {**V, "T": T, "gamma_ft": g}
-        energy = scipy.integrate.quad(lambda tau: _kernel(tau, v) ** 2, 0, T)[0]
+        energy = scipy.integrate.quad(lambda tau, v=v: _kernel(tau, v) ** 2, 0, T)[0]
         assert float(f(v)) == pytest.approx(np.sqrt(v["D_eta"] * energy) / v["k_c"], rel=1e-10)
     # seeded sampling: discretized white noise (variance D/dt per sample) through the window
     v = {**V, "T": 0.01, "gamma_ft": 20.0}

@@ -53,7 +53,8 @@ def test_delta_x_is_the_papers_bound():
 def test_paper_bounds_are_the_papers_inequalities():
     pb = paper_bounds()
     assert sp.simplify(pb["F_f1_min"] - (S["F_f1"] - sp.Abs(S["DF_f1"]))) == 0
-    paper_kI = (S["F_f1"] - sp.Abs(S["DF_f1"])) * (S["k_c"] + S["k_x"] - PAPER_DELTA_X) / (S["m"] * S["v_star"])
+    F1_min = S["F_f1"] - sp.Abs(S["DF_f1"])
+    paper_kI = F1_min * (S["k_c"] + S["k_x"] - PAPER_DELTA_X) / (S["m"] * S["v_star"])
     assert sp.simplify(pb["kI_max"] - paper_kI) == 0
 
 

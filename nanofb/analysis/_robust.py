@@ -94,15 +94,24 @@ def _vertices(keys: list[str], half: Mapping[str, float]) -> np.ndarray:
 
 
 def _phase_grid(phase: str, dphi: float) -> tuple[np.ndarray, np.ndarray]:
-    """(theta, theta_p) sample arrays, shape (n_phi, 4) for locked, (1, 5) for independent."""
+    """(theta, theta_p) sample arrays, shape (n_phi, 4) for locked, (1, 5) for independent.
+
+    For ``"locked"`` the offsets ``theta_p - theta`` are ``0, +-|Dphi|`` (not yet
+    clipped to ``pi``; see :func:`_clip_phi`).
+    """
     if phase == "locked":
-        big = min(abs(dphi), math.pi)
+        big = abs(dphi)
         phis = np.array([0.0]) if big == 0 else np.array([-big, 0.0, big])
         th = np.array([0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi])
         return np.broadcast_to(th, (phis.size, 4)), th[None, :] + phis[:, None]
     th = np.array([[0.0, 0.0, math.pi, math.pi, 0.5 * math.pi]])
     thp = np.array([[0.0, math.pi, 0.0, math.pi, 0.5 * math.pi]])
     return th, thp
+
+
+def _clip_phi(phi: np.ndarray) -> np.ndarray:
+    """Worst offset in ``[-|phi|, |phi|]`` is at most ``pi`` away (``|p + r e^{i phi}|`` peaks there)."""
+    return np.sign(phi) * np.minimum(np.abs(phi), math.pi)
 
 
 def _min_over_phase(h: np.ndarray, phase: str) -> tuple[np.ndarray, np.ndarray, float]:
@@ -126,7 +135,7 @@ def _min_over_phase(h: np.ndarray, phase: str) -> tuple[np.ndarray, np.ndarray, 
 
 def robust_hurwitz_min(
     values: Mapping[str, Any], half: Mapping[str, float], *, phase: str, with_witness: bool = False,
-    reduce: bool = True,
+    reduce: bool = True, factor: Any = None,
 ) -> tuple[np.ndarray, dict | None]:
     """Exact minimum of each Hurwitz condition over the box and the phases.
 
@@ -144,6 +153,9 @@ def robust_hurwitz_min(
     reduce : bool, optional
         ``False``: return the minimum over the phases per scenario (vertex and
         ``phi``), shape ``B + (3, n_scenarios)``.
+    factor : array_like, optional
+        Box scale factor ``rho`` (the box is ``rho |D|``), broadcast with the
+        batch; default 1.
 
     Returns
     -------
@@ -165,8 +177,10 @@ def robust_hurwitz_min(
     base = {k: np.asarray(v, dtype=float) for k, v in values.items() if not isinstance(v, str)}
     for k in ("Dk_c", "DF_f0", "DF_f1", "DF_f2", "Dv_1", "Da", "Dphi"):
         base[k] = np.zeros(())
-    batch = np.broadcast_shapes(*(base[k].shape for k in gains))
+    rho = np.asarray(1.0 if factor is None else factor, dtype=float)
+    batch = np.broadcast_shapes(rho.shape, *(base[k].shape for k in gains))
     flat = {k: (np.broadcast_to(base[k], batch).reshape(-1) if k in gains else base[k]) for k in base}
+    rho = np.broadcast_to(rho, batch).reshape(-1)
     n = int(np.prod(batch, dtype=int))
     n_scen = verts.shape[0] * th.shape[0]
     out = np.empty((n, 3, n_scen))
@@ -176,9 +190,11 @@ def robust_hurwitz_min(
         sl = slice(start, min(n, start + _CHUNK))
         b = sl.stop - sl.start
         vals = {k: (v[sl][:, None, None, None] if k in gains else v) for k, v in flat.items()}
+        r = rho[sl][:, None, None, None]
         for j, k in enumerate(keys):
-            vals[k] = verts[:, j][None, :, None, None]
-        vals["theta"], vals["theta_p"] = th[None, None], thp[None, None]
+            vals[k] = r * verts[:, j][None, :, None, None]
+        vals["theta"] = th[None, None]
+        vals["theta_p"] = th[None, None] + _clip_phi(r * (thp - th)[None, None]) if phase == "locked" else thp
         h = es.hurwitz_numeric(vals)
         h = np.broadcast_to(h, (b, verts.shape[0]) + th.shape + (3,))
         h = np.moveaxis(h, -1, 1)  # (b, 3, V, F, S)
@@ -202,8 +218,8 @@ def _witness(low: np.ndarray, argth: np.ndarray, keys, verts, th, thp, phase) ->
     unc.update({k: float(verts[v, j]) for j, k in enumerate(keys)})
     if phase == "locked":
         theta = float(np.mod(argth[cond, v, f], 2 * math.pi))
-        theta_p = theta + float(thp[f, 0] - th[f, 0])
-        unc["Dphi"] = float(thp[f, 0] - th[f, 0])
+        unc["Dphi"] = float(_clip_phi(thp[f, 0] - th[f, 0]))
+        theta_p = theta + unc["Dphi"]
     else:
         corner = int(argth[cond, v, f])
         theta, theta_p = float(th[0, corner]), float(thp[0, corner])
@@ -261,7 +277,8 @@ def _a1_min(values: Mapping[str, Any], half: Mapping[str, float], phase: str) ->
         vals[k] = 0.0
     for j, k in enumerate(keys):
         vals[k] = verts[:, j][:, None, None]
-    vals["theta"], vals["theta_p"] = th[None], thp[None]
+    vals["theta"] = th[None]
+    vals["theta_p"] = th[None] + _clip_phi(thp - th)[None] if phase == "locked" else thp[None]
     a1 = es.cubic_numeric(vals)[..., 2] * float(values["m"])
     low, _, resid = _min_over_phase(a1, phase)
     if resid > _STRUCT_RTOL:
@@ -300,12 +317,15 @@ def robust_margin(design: Design, *, phase: str = "auto", scale: bool = True) ->
     # a1 - a0/a2 = c(scenario, theta) - k_I d(scenario): the phase minimum per scenario
     # is affine in k_I, so each scenario's root is exact and kI_max is their minimum
     low0, _ = robust_hurwitz_min({**values, "k_I": 0.0}, half, phase=phase, reduce=False)
-    low1, _ = robust_hurwitz_min({**values, "k_I": 1.0}, half, phase=phase, reduce=False)
-    slope = low1[1] - low0[1]
-    if np.all(low0[1] > 0) and np.all(slope < 0) and np.all(low0[0] > 0):
-        kI_max = float(np.min(-low0[1] / slope))
-    else:
-        kI_max = math.nan
+    kI_max = math.nan
+    if np.all(low0[1] > 0) and np.all(low0[0] > 0):
+        # second point near the roots so that the slope does not suffer cancellation
+        low1, _ = robust_hurwitz_min({**values, "k_I": 1.0}, half, phase=phase, reduce=False)
+        k_ref = float(np.median(-low0[1] / np.minimum(low1[1] - low0[1], -np.finfo(float).tiny)))
+        lowr, _ = robust_hurwitz_min({**values, "k_I": k_ref}, half, phase=phase, reduce=False)
+        slope = (lowr[1] - low0[1]) / k_ref
+        if np.all(slope < 0):
+            kI_max = float(np.min(-low0[1] / slope))
     delta_x = values["k_c"] + values["k_x"] - _a1_min(values, half, phase)
     rho = uncertainty_scale_margin(design, phase=phase) if scale else math.nan
     return RobustMargin(stable, tuple(float(x) for x in hmin), kI_max, float(delta_x), rho,
@@ -354,10 +374,10 @@ def uncertainty_scale_margin(design: Design, *, phase: str = "auto", rtol: float
             if ok(hi * (1 - 1e-12)):
                 return hi
             break
-    while hi - lo > rtol * hi:
+    while hi - lo > rtol * hi and hi > 1e-12:
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if ok(mid) else (lo, mid)
-    return lo
+    return lo if hi > 1e-12 else 0.0
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,10 @@ __all__ = ["check_design", "assert_design_ok", "DEFAULT_DURATION", "default_trav
 DEFAULT_DURATION = 20.0
 
 
+def _is_real(x: object) -> bool:
+    return not isinstance(x, bool) and isinstance(x, int | float) and math.isfinite(x)
+
+
 def default_travel(design: Design) -> float:
     """Default travel [nm]: ``v_star * DEFAULT_DURATION``."""
     return design.motion.v_star * DEFAULT_DURATION
@@ -56,10 +60,10 @@ def check_design(design: Design, *, margin: float = 10.0, travel: float | None =
     """
     if not isinstance(design, Design):
         raise TypeError(f"check_design expects a Design, got {type(design).__name__}")
-    if isinstance(margin, bool) or not isinstance(margin, int | float) or not math.isfinite(margin) or margin < 1:
+    if not _is_real(margin) or margin < 1:
         raise DesignError("margin", f"must be a finite number >= 1, got {margin!r}")
     travel = default_travel(design) if travel is None else travel
-    if isinstance(travel, bool) or not isinstance(travel, int | float) or not math.isfinite(travel) or travel < 0:
+    if not _is_real(travel) or travel < 0:
         raise DesignError("travel", f"must be a finite length >= 0, got {travel!r}")
     values = design.values()
     names = condition_names(uncertain=design.uncertainty is not None)

@@ -67,8 +67,12 @@ def _expr_sides(lhs: sp.Expr, rhs: sp.Expr) -> Callable:
 
 
 def _solve_for(expr: sp.Expr, symbol: sp.Symbol) -> sp.Expr:
-    (root,) = sp.solve(sp.numer(sp.together(expr)), symbol)
-    return sp.simplify(root)
+    """Root of ``expr = 0`` in ``symbol``, which must enter the numerator linearly."""
+    num = sp.Poly(sp.expand(sp.numer(sp.together(expr))), symbol)
+    if num.degree() != 1:
+        raise ArithmeticError(f"{symbol} does not enter {expr} linearly")
+    slope, offset = num.all_coeffs()
+    return sp.factor(sp.cancel(-offset / slope))
 
 
 @lru_cache(maxsize=1)
@@ -77,7 +81,7 @@ def _uncertain_exprs() -> dict[str, sp.Expr]:
     return {
         "ma1": sp.expand(S["m"] * es.cubic[2]),
         "kI_star": _solve_for(es.hurwitz[1], S["k_I"]),
-        "a2v": sp.simplify(S["m"] * S["v_star"] * es.cubic[1]),
+        "a2v": sp.cancel(S["m"] * S["v_star"] * es.cubic[1]),
     }
 
 
@@ -125,19 +129,22 @@ def _specs() -> dict[str, _Spec]:
         ("weak_noise_position_kI", "<<", "nN**2*s", _DOC + "weak-noise-with-the-integrator", False, S["D_xi"],
          sp.simplify(S["D_xi"] * S["a"] ** 2 / full_cov.variance("dx")),
          "Exact stationary V_x with the integrator (Lyapunov of (dx, dv, q)) small against a**2."),
-        ("estimator_loop_well_posed", "<", "nN/nm", _DOC + "estimator-loop-well-posed", False, swing, stiffness,
+        ("estimator_loop_well_posed", "<", "nN/nm", _DOC + "estimator-loop-well-posed", False,
+         swing, stiffness,
          "xhat = u(xhat) - Fhat/k_c has a unique solution for every Fhat: 2 pi F_f2/a < k_c + k_x."),
         ("filter_dc_gain", "<<", "nm", _DOC + "filter-dc-gain", False, estimator_static_bias(), lattice_rad,
          "Static estimation bias (1 - H(0)) (F_f0 + F_f1 ln(v*/v_1))/k_c small against a/(2 pi)."),
         ("filter_lattice_tracking", "<<", "nm", _DOC + "filter-lattice-tracking", False,
          estimator_lattice_error(), lattice_rad,
-         "Estimation error |1 - H(i 2 pi v*/a)| F_f2/k_c from the lattice compensation small against a/(2 pi)."),
+         "Estimation error |1 - H(i 2 pi v*/a)| F_f2/k_c from the lattice compensation, small against "
+         "a/(2 pi)."),
         ("measurement_noise", "<<", "nm", _DOC + "measurement-noise", False, estimator_noise(), lattice_rad,
          "Standard deviation of xhat from the filtered force-measurement noise small against a/(2 pi)."),
         ("uncertainty_delta_x", "<", "nN/nm", "Bounds of the uncertainties", True, pb["delta_x"],
          first_order_stiffness()[0], "The paper's first-order stiffness loss Delta_x below k_c + k_x."),
         ("uncertainty_F_f1", "<", "nN", "Bounds of the uncertainties", True,
-         sp.simplify(S["F_f1"] - pb["F_f1_min"]), S["F_f1"], "Friction slope stays positive: |DF_f1| < F_f1."),
+         sp.simplify(S["F_f1"] - pb["F_f1_min"]), S["F_f1"],
+         "Friction slope stays positive: |DF_f1| < F_f1."),
         ("kI_robust", "<", "nN/(nm*s)", "Upper bound of kI", True, S["k_I"], pb["kI_max"],
          "The paper's robust bound (F_f1 - |DF_f1|)(k_c + k_x - Delta_x)/(m v*)."),
     ]

@@ -149,7 +149,8 @@ class CheckResult:
         lines = ["  ".join(cell.ljust(w) for cell, w in zip(r, widths, strict=True)).rstrip() for r in rows]
         lines.insert(1, "  ".join("-" * w for w in widths))
         n_fail = len(self.failed)
-        summary = "all conditions pass" if not n_fail else f"{n_fail} of {len(self.conditions)} conditions FAIL"
+        total = len(self.conditions)
+        summary = "all conditions pass" if not n_fail else f"{n_fail} of {total} conditions FAIL"
         lines.append("")
         lines.append(f"design {self.design!r}: {summary} (margin {self.margin:g} for '<<', "
                      f"travel {self.travel:.3g} m)")

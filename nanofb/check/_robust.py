@@ -28,7 +28,7 @@ import numpy as np
 import sympy as sp
 from scipy.optimize import minimize
 
-from ..symbolic import SYMBOLS, numeric_function
+from ..symbolic import numeric_function
 from ..symbolic._symbols import UNCERTAINTY_KEYS
 
 __all__ = ["WorstCase", "worst_case", "drift_range"]

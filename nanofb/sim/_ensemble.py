@@ -23,6 +23,7 @@ from ._kernel import (
     N_COUNTS,
     N_IP,
     advance,
+    advance_serial,
     workspace,
 )
 from ._result import SimResult, build_dataset
@@ -50,6 +51,9 @@ from ._steps import (
 )
 
 __all__ = ["simulate"]
+
+#: Base steps per kernel call above which paths are integrated in parallel.
+_PARALLEL_MIN_STEPS = 2000
 
 
 def _multiple(value: float, unit: float, key: str, what: str) -> int:
@@ -221,9 +225,12 @@ def simulate(
     step_size = max(1, n_samples // 200)
     x_prev = x.copy()
     u_rate = float(ctrl.u_rate)
+    # a parallel launch costs ~10 us (much more on a loaded machine): only worth it for long calls
+    work_per_call = P * n_sub * (1 if ctrl.feedback else stride)
+    kernel = advance if (P >= 2 and work_per_call >= _PARALLEL_MIN_STEPS) else advance_serial
     if ctrl.feedback:
         for k in range(n_samples):
-            advance(x, v, status, tfail, counts, u, u_rate, k * n_sub, k, 1, fp, ip, fint, eta, ws, wi)
+            kernel(x, v, status, tfail, counts, u, u_rate, k * n_sub, k, 1, fp, ip, fint, eta, ws, wi)
             u = np.asarray(ctrl.sample(Measurement(k + 1, (k + 1) * Ts, fint + eta, x.copy())), dtype=float)
             if (k + 1) % stride == 0:
                 store((k + 1) // stride, x_prev)
@@ -233,7 +240,7 @@ def simulate(
     else:
         for i in range(1, n_save):
             k = (i - 1) * stride
-            advance(x, v, status, tfail, counts, u, u_rate, k * n_sub, k, stride, fp, ip, fint, eta, ws, wi)
+            kernel(x, v, status, tfail, counts, u, u_rate, k * n_sub, k, stride, fp, ip, fint, eta, ws, wi)
             u = np.asarray(ctrl.sample(Measurement(k + stride, (k + stride) * Ts, fint + eta, x.copy())),
                            dtype=float)
             store(i, x_prev)

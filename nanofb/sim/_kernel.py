@@ -206,6 +206,15 @@ def advance(x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip, fint
         _run_path(p, x, v, status, tfail, counts, u0[p], u_rate, n0, k0, n_int, fp, ip, fint, eta, ws, wi)
 
 
+@njit(cache=True)
+def advance_serial(x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip, fint, eta, ws, wi):
+    """:func:`advance` on one thread (for calls too short to pay for a parallel launch)."""
+    for p in range(x.shape[0]):
+        if status[p] != 0:
+            continue
+        _run_path(p, x, v, status, tfail, counts, u0[p], u_rate, n0, k0, n_int, fp, ip, fint, eta, ws, wi)
+
+
 def workspace(n_paths: int) -> tuple[np.ndarray, np.ndarray]:
     """Scratch arrays for :func:`advance` (allocated once per simulation, not per call)."""
     n = max(_MAX_STACK, WORK_LEN)

@@ -4,24 +4,13 @@ Every expression is derived by sympy from the model equations; numeric code
 obtains them through cached ``lambdify`` (:func:`numeric_function`).
 """
 
+from ._covariance import COVARIANCE_MODELS as COVARIANCE_MODELS
+from ._covariance import StationaryCovariance as StationaryCovariance
+from ._covariance import stationary_covariance as stationary_covariance
 from ._error_system import ErrorSystem as ErrorSystem
 from ._error_system import closed_loop_drift as closed_loop_drift
 from ._error_system import error_system as error_system
 from ._error_system import lattice_phases as lattice_phases
-from ._numeric import NumericFunction as NumericFunction
-from ._numeric import numeric_function as numeric_function
-from ._routh import RouthArray as RouthArray
-from ._routh import RouthEvent as RouthEvent
-from ._routh import hurwitz_conditions as hurwitz_conditions
-from ._routh import routh_array as routh_array
-from ._symbols import SYMBOLS as SYMBOLS
-from ._covariance import COVARIANCE_MODELS as COVARIANCE_MODELS
-from ._covariance import StationaryCovariance as StationaryCovariance
-from ._covariance import stationary_covariance as stationary_covariance
-from ._robust import first_order_delta_x as first_order_delta_x
-from ._robust import first_order_stiffness as first_order_stiffness
-from ._robust import max_abs_over_phase as max_abs_over_phase
-from ._robust import paper_bounds as paper_bounds
 from ._estimator import estimator_lattice_error as estimator_lattice_error
 from ._estimator import estimator_loop_slope as estimator_loop_slope
 from ._estimator import estimator_noise as estimator_noise
@@ -29,3 +18,14 @@ from ._estimator import estimator_static_bias as estimator_static_bias
 from ._estimator import exprel as exprel
 from ._estimator import filter_dc_gain as filter_dc_gain
 from ._estimator import window_filter_response as window_filter_response
+from ._numeric import NumericFunction as NumericFunction
+from ._numeric import numeric_function as numeric_function
+from ._robust import first_order_delta_x as first_order_delta_x
+from ._robust import first_order_stiffness as first_order_stiffness
+from ._robust import max_abs_over_phase as max_abs_over_phase
+from ._robust import paper_bounds as paper_bounds
+from ._routh import RouthArray as RouthArray
+from ._routh import RouthEvent as RouthEvent
+from ._routh import hurwitz_conditions as hurwitz_conditions
+from ._routh import routh_array as routh_array
+from ._symbols import SYMBOLS as SYMBOLS

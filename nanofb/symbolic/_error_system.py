@@ -215,7 +215,8 @@ def error_system(uncertain: bool = False) -> ErrorSystem:
     )
     cubic = _cubic(A)
     cubic_kappa = _cubic(A_kappa)
-    charpoly = sp.Poly(sp.expand((s * sp.eye(4) - A).det()), s)
+    charpoly = A.charpoly(s)  # Berkowitz: division free
+    charpoly = sp.Poly(charpoly.as_expr(), s)
     return ErrorSystem(uncertain, STATES, A, w0, G, charpoly, cubic, cubic_kappa)
 
 
@@ -228,7 +229,7 @@ def _tidy(expr: sp.Expr) -> sp.Expr:
 
 
 def _cubic(A: sp.Matrix) -> tuple:
-    charpoly = sp.Poly(sp.expand((s * sp.eye(4) - A).det()), s)
+    charpoly = sp.Poly(A.charpoly(s).as_expr(), s)
     quotient, remainder = sp.div(charpoly, sp.Poly(s + SYMBOLS["gamma_ft"], s))
     if not remainder.is_zero:
         raise ArithmeticError("characteristic polynomial lacks the factor (s + gamma_ft)")

@@ -103,7 +103,8 @@ def estimator_static_bias() -> sp.Expr:
     S = SYMBOLS
     h = sp.Symbol("h", real=True)
     theta = S["theta"]
-    balance = S["k_c"] * h - S["F_f0"] - S["F_f1"] * sp.log(S["v_star"] / S["v_1"]) - S["F_f2"] * sp.sin(theta)
+    friction = S["F_f0"] + S["F_f1"] * sp.log(S["v_star"] / S["v_1"]) + S["F_f2"] * sp.sin(theta)
+    balance = S["k_c"] * h - friction
     (h_theta,) = sp.solve(balance, h)
     h_mean = sp.simplify(sp.integrate(h_theta, (theta, 0, 2 * sp.pi)) / (2 * sp.pi))
     return sp.Abs((1 - filter_dc_gain()) * h_mean)

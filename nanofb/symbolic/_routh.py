@@ -32,9 +32,10 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from ._routh_arith import EPS, FieldArith, FloatArith, NeedExact, SympyArith, exact_zero
+
 __all__ = ["RouthArray", "RouthEvent", "routh_array", "hurwitz_conditions"]
 
-_EPS = sp.Symbol("epsilon", positive=True)
 
 
 @dataclass(frozen=True)
@@ -99,146 +100,13 @@ class RouthArray:
     @property
     def epsilon(self) -> sp.Symbol:
         """The symbol used by the epsilon rule."""
-        return _EPS
+        return EPS
 
 
 def _is_number(c: Any) -> bool:
     if isinstance(c, sp.Basic):
         return bool(c.is_number)
     return isinstance(c, numbers.Number) and not isinstance(c, bool)
-
-
-def _sign(value: Any) -> int | None:
-    """Sign of a sympy entry (limit eps -> 0+); None if it depends on free symbols."""
-    expr = sp.sympify(value)
-    if _EPS in expr.free_symbols:
-        num, den = sp.fraction(sp.together(expr))
-        others = (num.free_symbols | den.free_symbols) - {_EPS}
-        if others:
-            return None
-        # lowest-order non-zero coefficient decides the sign as eps -> 0+
-        signs = [_sign(sp.Poly(part, _EPS).terms()[-1][1]) for part in (num, den)]
-        if None in signs:
-            return None
-        return signs[0] * signs[1]
-    if expr.is_positive:
-        return 1
-    if expr.is_negative:
-        return -1
-    if expr.is_zero:
-        return 0
-    return None
-
-
-class _NeedExact(Exception):
-    """A float pivot is too small to trust; restart exactly."""
-
-
-def _exact_zero(x: Any) -> bool:
-    """Whether a sympy expression is identically zero (cheap tests first)."""
-    x = sp.sympify(x)
-    if x.is_Rational:
-        return x == 0
-    x = sp.cancel(x)
-    if x == 0:
-        return True
-    free = sorted(x.free_symbols, key=lambda y: y.name)
-    if free:
-        # a non-zero value at a random point proves x is not identically zero
-        rng = np.random.default_rng(12345)
-        point = {y: sp.Float(rng.uniform(0.5, 2.0)) for y in free}
-        value = complex(x.evalf(subs=point))
-        if abs(value) > 1e-9:
-            return False
-    return bool(sp.simplify(x) == 0)
-
-
-class _FloatArith:
-    """Float arithmetic; a near-zero pivot asks for an exact restart."""
-
-    exact = False
-    zero = 0.0
-
-    def __init__(self, rtol: float):
-        self.rtol = rtol
-
-    def convert(self, c: Any) -> float:
-        return float(c)
-
-    def is_zero(self, x: float, scale: float) -> bool:
-        if abs(x) <= self.rtol * scale:
-            if x != 0:
-                raise _NeedExact
-            return True
-        return False
-
-    def eps(self) -> float:
-        raise _NeedExact
-
-    def tidy(self, x: float) -> float:
-        return x
-
-    def sign(self, x: float) -> int | None:
-        return int(np.sign(x))
-
-    def out(self, x: float) -> float:
-        return x
-
-
-class _FieldArith:
-    """Exact rational arithmetic in the field Q(eps) (fast: no sympy assumptions)."""
-
-    exact = True
-
-    def __init__(self) -> None:
-        self.K, self._eps = sp.field([_EPS], sp.QQ)
-        self.zero = self.K(0)
-
-    def convert(self, c: Any) -> Any:
-        return self.K(_to_exact(c))
-
-    def is_zero(self, x: Any, scale: float) -> bool:
-        return x == 0
-
-    def eps(self) -> Any:
-        return self._eps
-
-    def tidy(self, x: Any) -> Any:
-        return x
-
-    def sign(self, x: Any) -> int | None:
-        if x == 0:
-            return 0
-        low = [min(part.terms(), key=lambda t: t[0])[1] for part in (x.numer, x.denom)]
-        return (1 if low[0] > 0 else -1) * (1 if low[1] > 0 else -1)
-
-    def out(self, x: Any) -> sp.Expr:
-        return x.as_expr()
-
-
-class _SympyArith:
-    """Symbolic arithmetic (coefficients with free symbols)."""
-
-    exact = True
-    zero = sp.S.Zero
-
-    def convert(self, c: Any) -> sp.Expr:
-        return _to_exact(c)
-
-    def is_zero(self, x: Any, scale: float) -> bool:
-        return _exact_zero(x)
-
-    def eps(self) -> sp.Symbol:
-        return _EPS
-
-    def tidy(self, x: Any) -> sp.Expr:
-        return sp.cancel(sp.together(x))
-
-    def sign(self, x: Any) -> int | None:
-        return _sign(x)
-
-    def out(self, x: Any) -> sp.Expr:
-        return x
 
 
 def _sign_changes(column: Sequence[Any], arith: Any) -> int | None:
@@ -323,25 +191,15 @@ def routh_array(coefficients: Sequence[Any], *, rtol: float = 1e-10) -> RouthArr
         vals = [float(c) for c in coeffs]
         if not all(np.isfinite(vals)):
             raise ValueError(f"non-finite coefficient in {coeffs}")
-    if _exact_zero(coeffs[0]) if exact else float(coeffs[0]) == 0.0:
+    if exact_zero(coeffs[0]) if exact else float(coeffs[0]) == 0.0:
         raise ValueError("leading coefficient is zero")
     return _routh(tuple(coeffs), numeric=numeric, exact=exact, rtol=rtol)
 
 
 def _arith(numeric: bool, exact: bool, rtol: float) -> Any:
     if not exact:
-        return _FloatArith(rtol)
-    return _FieldArith() if numeric else _SympyArith()
-
-
-def _to_exact(c: Any) -> Any:
-    if isinstance(c, sp.Float):
-        return sp.Rational(c)
-    if isinstance(c, sp.Basic):
-        return c
-    if isinstance(c, numbers.Integral):
-        return sp.Integer(int(c))
-    return sp.Rational(float(c))  # exact binary value of the float
+        return FloatArith(rtol)
+    return FieldArith() if numeric else SympyArith()
 
 
 def _routh(coeffs: tuple, *, numeric: bool, exact: bool, rtol: float) -> RouthArray:
@@ -360,7 +218,7 @@ def _routh(coeffs: tuple, *, numeric: bool, exact: bool, rtol: float) -> RouthAr
         return RouthArray(tuple(coeffs), (col,), col, tuple(events), 0, n_zero, 0, exact)
     try:
         rows, ev, first_zero = _build(list(work), arith)
-    except _NeedExact:
+    except NeedExact:
         events.append(RouthEvent("exact_restart", 0, "near-zero float pivot"))
         res = _routh(coeffs, numeric=numeric, exact=True, rtol=rtol)
         return RouthArray(
@@ -426,15 +284,21 @@ def hurwitz_conditions(coefficients: Sequence[Any]) -> tuple[sp.Expr, ...]:
     rows = [(c[0::2] + [sp.S.Zero] * width)[:width], (c[1::2] + [sp.S.Zero] * width)[:width]]
     out: list[sp.Expr] = []
     for k in range(1, n + 1):
-        pivot = sp.factor(sp.cancel(rows[k][0] / rows[0][0]))
+        pivot = _tidy_ratio(rows[k][0] / rows[0][0])
         out.append(pivot)
         if pivot == 0 or k == n:
             break
         prev, row = rows[k - 1], rows[k]
-        nxt = [
-            sp.cancel((row[0] * (prev[j + 1] if j + 1 < width else 0) - prev[0] * (row[j + 1] if j + 1 < width else 0))
-                      / row[0])
-            for j in range(width)
-        ]
+        nxt = []
+        for j in range(width):
+            a = prev[j + 1] if j + 1 < width else sp.S.Zero
+            b = row[j + 1] if j + 1 < width else sp.S.Zero
+            nxt.append(sp.cancel(sp.together((row[0] * a - prev[0] * b) / row[0])))
         rows.append(nxt)
     return tuple(out)
+
+
+def _tidy_ratio(expr: sp.Expr) -> sp.Expr:
+    """``num/den`` with the numerator's common factors pulled out (cheap, no trigsimp)."""
+    num, den = sp.fraction(sp.cancel(sp.together(expr)))
+    return sp.factor_terms(num) / sp.factor(den)

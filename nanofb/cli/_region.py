@@ -1,0 +1,123 @@
+"""``nanofb region DESIGN --x NAME:MIN:MAX:N --y NAME:MIN:MAX:N [--log] [-o FILE] [--json]``.
+
+Axes are two of ``k_x`` [N/m], ``k_I`` [N/(m s)], ``T`` [s], ``gamma_ft`` [1/s]
+(plain numbers in these units). Exit status: 0 computed, 2 unusable input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+from . import UsageError, load_design_arg
+
+__all__ = ["register", "run", "parse_axis"]
+
+_AXES = ("k_x", "k_I", "T", "gamma_ft")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``region`` subcommand."""
+    p = subparsers.add_parser(
+        "region",
+        help="stability region over two gains (nominal, robust, Floquet)",
+        description=(
+            "Compute where in the plane of two of k_x [N/m], k_I [N/(m s)], T [s], gamma_ft [1/s] the "
+            "linearized error system is stable: the nominal Routh-Hurwitz boundary, the eigenvalue-verified "
+            "region, the paper's robust bound and the exact robust set (designs with uncertainty), "
+            "optionally the Floquet region. Writes a plot (-o) and/or a JSON summary (--json)."
+        ),
+    )
+    p.add_argument("design", help="design file (TOML) or preset:NAME")
+    p.add_argument("--x", required=True, metavar="NAME:MIN:MAX:N", help="x axis, e.g. k_x:0:1000:200")
+    p.add_argument("--y", required=True, metavar="NAME:MIN:MAX:N", help="y axis, e.g. k_I:1e-2:1e12:200")
+    p.add_argument("--log", action="store_true", help="geometric spacing on every axis with MIN > 0")
+    p.add_argument("--xlog", action="store_true", help="geometric spacing on the x axis")
+    p.add_argument("--ylog", action="store_true", help="geometric spacing on the y axis")
+    p.add_argument("-o", "--output", default=None, metavar="FILE", help="write the plot (png, pdf, svg)")
+    p.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")
+    p.add_argument("--no-robust", action="store_true", help="skip the exact robust set")
+    p.add_argument("--phase", default="auto", choices=("auto", "locked", "independent"),
+                   help="phase model of the robust set (default auto: independent if Da != 0)")
+    p.add_argument("--floquet", action="store_true", help="also the Floquet and frozen-time regions")
+    p.add_argument("--floquet-grid", type=int, default=60, metavar="N", help="Floquet grid points per axis")
+    p.add_argument("--n-sub", type=int, default=32, metavar="N", help="Floquet sub-intervals per period")
+    p.add_argument("--mc-samples", type=int, default=200, metavar="N",
+                   help="Monte Carlo samples per gain point for the robust cross-check (0: off)")
+    p.add_argument("--seed", type=int, default=0, help="Monte Carlo seed")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def parse_axis(text: str, option: str) -> tuple[str, float, float, int]:
+    """Parse ``NAME:MIN:MAX:N`` (raises UsageError)."""
+    parts = text.split(":")
+    if len(parts) != 4:
+        raise UsageError(f"{option}: expected NAME:MIN:MAX:N, got {text!r}")
+    name, lo, hi, n = parts
+    if name not in _AXES:
+        raise UsageError(f"{option}: unknown axis {name!r}; choose one of {', '.join(_AXES)}")
+    try:
+        lo_f, hi_f, n_i = float(lo), float(hi), int(n)
+    except ValueError:
+        raise UsageError(f"{option}: MIN and MAX must be numbers and N an integer, got {text!r}") from None
+    if not (math.isfinite(lo_f) and math.isfinite(hi_f)) or not lo_f < hi_f:
+        raise UsageError(f"{option}: need finite MIN < MAX, got {text!r}")
+    if lo_f < 0 or (name == "T" and lo_f <= 0):
+        raise UsageError(f"{option}: {name} must be {'> 0' if name == 'T' else '>= 0'}, got MIN = {lo}")
+    if not 2 <= n_i <= 4000:
+        raise UsageError(f"{option}: N must be between 2 and 4000, got {n_i}")
+    return name, lo_f, hi_f, n_i
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``nanofb region``; returns the exit status."""
+    design = load_design_arg(args.design)
+    xn, xlo, xhi, nx = parse_axis(args.x, "--x")
+    yn, ylo, yhi, ny = parse_axis(args.y, "--y")
+    if xn == yn:
+        raise UsageError(f"--x and --y must differ, both are {xn}")
+    for flag, lo, opt in ((args.xlog, xlo, "--xlog"), (args.ylog, ylo, "--ylog")):
+        if flag and lo <= 0:
+            raise UsageError(f"{opt}: geometric spacing needs MIN > 0, got {lo:g}")
+    if args.n_sub < 1 or args.floquet_grid < 2 or args.mc_samples < 0:
+        raise UsageError("--n-sub must be >= 1, --floquet-grid >= 2 and --mc-samples >= 0")
+    from ..analysis import axis_values, stability_region
+
+    xlog = args.xlog or (args.log and xlo > 0)
+    ylog = args.ylog or (args.log and ylo > 0)
+    xs = axis_values(xlo, xhi, nx, log=xlog)
+    ys = axis_values(ylo, yhi, ny, log=ylog)
+    result = stability_region(
+        design, axes=(xn, yn), **{xn: xs, yn: ys}, robust=False if args.no_robust else None, phase=args.phase,
+        floquet=args.floquet, floquet_grid=args.floquet_grid, n_sub=args.n_sub, mc_samples=args.mc_samples,
+        seed=args.seed, progress=False if args.no_progress else None,
+    )
+    if args.output:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        handle = result.plot()
+        try:
+            handle.savefig(args.output)
+        except (OSError, ValueError) as exc:
+            raise UsageError(f"--output: cannot write {args.output!r} ({exc})") from None
+    out = result.to_dict()
+    out["output"] = args.output
+    if args.json:
+        sys.stdout.write(json.dumps(out, allow_nan=False) + "\n")
+    else:
+        x0, y0 = result.design_point
+        print(f"design {design.name!r}: {nx} x {ny} grid of {xn} x {yn}; design point ({x0:g}, {y0:g})")
+        for k, v in out["summary"].items():
+            print(f"  {k:32s} {v:.4g}")
+        mc = result.monte_carlo
+        if mc is not None:
+            print(f"  Monte Carlo ({mc['n_samples']} samples x {mc['n_points']} points): "
+                  f"{mc['exact_stable_mc_unstable']} exact-stable points with an unstable sample, "
+                  f"{mc['mc_stable_exact_unstable']} exact-unstable points where no sample was unstable")
+        if args.output:
+            print(f"plot written to {args.output}")
+    return 0

@@ -1,0 +1,41 @@
+"""``nanofb reproduce``: regenerate the paper's analysis and figures into a report."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "reproduce",
+        help="reproduce the paper on its built-in presets and write a report",
+        description="Reproduce the paper's analysis and simulations on the built-in paper "
+        "presets; writes DIR/report.md with PNG figures beside it.",
+    )
+    p.add_argument(
+        "--out", default="nanofb-report", metavar="DIR", help="output folder (default nanofb-report)"
+    )
+    p.add_argument("--quick", action="store_true", help="fewer paths and shorter runs (under a minute)")
+    p.add_argument("--seed", type=int, default=0, help="seed of every ensemble (default 0)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..report import reproduce
+
+    res = reproduce(out=args.out, quick=args.quick, seed=args.seed, progress=not args.no_progress)
+    counts: dict[str, int] = {}
+    for r in res.rows:
+        counts[r.verdict] = counts.get(r.verdict, 0) + 1
+    print(
+        f"nanofb reproduce: {len(res.rows)} claims checked: "
+        + ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
+    )
+    for c in res.conclusions:
+        print(f"  - {c}")
+    print(
+        f"report written to {res.report.resolve()} ({len(res.figures)} figures beside it, "
+        f"{res.wall_time_s:.0f} s)"
+    )
+    return 0

@@ -1,0 +1,36 @@
+"""The handle every nanofb plot function returns."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = ["PlotHandle"]
+
+
+@dataclass
+class PlotHandle:
+    """What a plot function drew (python-control's ``ControlPlot`` pattern).
+
+    Attributes
+    ----------
+    figure : matplotlib.figure.Figure
+    axes : matplotlib.axes.Axes
+    lines : dict of str to list
+        Artists by layer name (``"nominal"``, ``"robust"``, ``"design"``, ...).
+    """
+
+    figure: Any
+    axes: Any
+    lines: dict[str, list] = field(default_factory=dict)
+
+    def add(self, layer: str, artists: Any) -> None:
+        """Record ``artists`` (one or a list) under ``layer``."""
+        items = list(artists) if isinstance(artists, list | tuple) else [artists]
+        self.lines.setdefault(layer, []).extend(items)
+
+    def savefig(self, path: str, **kwargs: Any) -> None:
+        """``figure.savefig`` with a tight bounding box."""
+        kwargs.setdefault("bbox_inches", "tight")
+        kwargs.setdefault("dpi", 150)
+        self.figure.savefig(path, **kwargs)

@@ -1,0 +1,134 @@
+"""Trajectory metrics used by ``reproduce`` and ``validate``: stick-slip criterion, linear predictions."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._params import Design
+
+__all__ = ["StickSlip", "stick_slip", "linear_prediction", "STICK_SLIP_THRESHOLD"]
+
+#: A path sticks and slips when its windowed velocity exceeds this multiple of v*.
+STICK_SLIP_THRESHOLD = 2.0
+
+
+@dataclass(frozen=True)
+class StickSlip:
+    """Stick-slip criterion on the ensemble-mean trajectory.
+
+    The windowed velocity ``v_w(t) = (xbar(t + w) - xbar(t)) / w`` of the
+    ensemble-mean position ``xbar`` over ``w = a / (4 v*)`` (a quarter of the
+    lattice period) filters the thermal jitter but keeps every slip, which
+    covers a lattice site in far less than ``w``. The motion sticks and slips
+    when ``max v_w > STICK_SLIP_THRESHOLD * v*``: in a slip the tip covers a
+    whole site within one window, ``v_w >= 4 v*``, while smooth sliding keeps
+    ``v_w`` near ``v*``.
+
+    Attributes
+    ----------
+    index : float
+        ``max v_w / v*`` over the window.
+    stuck_fraction : float
+        Fraction of the window with ``v_w < v*/3``.
+    force_peak_to_peak : float
+        Peak-to-peak of the ensemble-mean pushing force [nN].
+    present : bool
+        ``index > threshold``.
+    threshold : float
+    window_s : tuple of float
+    """
+
+    index: float
+    stuck_fraction: float
+    force_peak_to_peak: float
+    present: bool
+    threshold: float
+    window_s: tuple[float, float]
+
+
+def _ok(res: Any, name: str) -> np.ndarray:
+    return res.ds[name].values[res.ok]
+
+
+def stick_slip(
+    res: Any,
+    design: Design,
+    *,
+    window: tuple[float, float] | None = None,
+    threshold: float = STICK_SLIP_THRESHOLD,
+) -> StickSlip:
+    """Evaluate the stick-slip criterion of :class:`StickSlip` on a simulation result.
+
+    Parameters
+    ----------
+    res : nanofb.sim.SimResult
+        The ensemble (only paths that reached ``t_end`` are used).
+    design : Design
+        Gives ``a`` (true plant) and ``v*``.
+    window : (float, float) or None
+        Time window [s]; default the second half of the run.
+    threshold : float
+        Multiple of ``v*`` that a windowed velocity must exceed.
+
+    Returns
+    -------
+    StickSlip
+    """
+    t = res.ds["time"].values
+    if window is None:
+        window = (0.5 * t[-1], t[-1])
+    if res.n_ok < 1:
+        raise ValueError("no path reached t_end: stick-slip criterion undefined")
+    xbar = _ok(res, "x").mean(axis=0)
+    fbar = _ok(res, "F_p").mean(axis=0)
+    v_star = design.motion.v_star
+    w = design.true_plant().a / (4.0 * v_star)
+    t0, t1 = window
+    grid = np.arange(t0, t1 - w, min(w / 8.0, (t1 - t0) / 64.0))
+    if grid.size < 2:
+        raise ValueError(f"window {window} shorter than the stick-slip window {w:g} s")
+    vw = (np.interp(grid + w, t, xbar) - np.interp(grid, t, xbar)) / w
+    sel = (t >= t0) & (t <= t1)
+    index = float(vw.max() / v_star)
+    return StickSlip(
+        index=index,
+        stuck_fraction=float(np.mean(vw < v_star / 3.0)),
+        force_peak_to_peak=float(np.ptp(fbar[sel])),
+        present=bool(index > threshold),
+        threshold=threshold,
+        window_s=(float(t0), float(t1)),
+    )
+
+
+def linear_prediction(design: Design) -> dict[str, float]:
+    """Linear-theory stationary statistics of the nominal error system.
+
+    From the derived Lyapunov solutions (:func:`nanofb.symbolic.stationary_covariance`):
+    ``sigma_x_paper`` / ``sigma_v_paper`` of the paper's two-state model
+    (``Stationary variances under the white noise``) and ``sigma_x_full`` of
+    the full system with ``k_I``. The stationary mean tracking error of the
+    nominal linear system is zero (integral action).
+
+    Returns
+    -------
+    dict
+        Values in nm and nm/s.
+    """
+    from ..symbolic import numeric_function, stationary_covariance
+
+    vals = design.nominal().values()
+    vals.update(theta=0.0, theta_p=0.0)
+    paper = stationary_covariance("paper")
+    full = stationary_covariance("full")
+    vx = float(numeric_function(paper.variance("dx"))(vals))
+    vv = float(numeric_function(paper.variance("dv"))(vals))
+    vxf = float(numeric_function(full.variance("dx"))(vals))
+    return {
+        "sigma_x_paper_nm": float(np.sqrt(vx)),
+        "sigma_v_paper_nm_per_s": float(np.sqrt(vv)),
+        "sigma_x_full_nm": float(np.sqrt(vxf)),
+        "mean_error_nm": 0.0,
+    }

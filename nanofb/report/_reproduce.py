@@ -1,0 +1,301 @@
+"""``nanofb reproduce``: the paper's analysis and simulations, checked end to end."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .._presets import PRESETS
+from ..check import check_design
+from . import _figures
+from ._claims import PAPER_CLAIMS, Claim
+from ._metrics import linear_prediction, stick_slip
+from ._runs import Runner, RunSettings
+
+__all__ = ["Row", "Reproduction", "reproduce", "ESTIMATORS", "printed_match"]
+
+#: Estimator realizations run side by side.
+ESTIMATORS = ("paper", "analysis", "ideal")
+
+
+@dataclass(frozen=True)
+class Row:
+    """One line of the claims table: the paper's value, nanofb's, and the verdict."""
+
+    claim: Claim
+    quoted: str
+    computed: str
+    verdict: str  # "reproduced", "differs" or "not checkable"
+    why: str
+
+
+@dataclass
+class Reproduction:
+    """Result of :func:`reproduce`: the rows, the figures and where they went."""
+
+    out: Path
+    rows: list[Row]
+    figures: dict[str, Path]
+    checks: dict[str, Any]
+    runs: list[dict[str, Any]]
+    conclusions: list[str]
+    wall_time_s: float
+    quick: bool
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def report(self) -> Path:
+        """Path of ``report.md``."""
+        return self.out / "report.md"
+
+    def row(self, key: str) -> Row:
+        """The row of claim ``key``."""
+        for r in self.rows:
+            if r.claim.key == key:
+                return r
+        raise KeyError(key)
+
+
+def printed_match(computed: float, quoted: float) -> bool:
+    """True when ``computed`` rounds to ``quoted`` at the precision the paper printed.
+
+    The paper prints one or two significant digits (``0.05``, ``0.38``); a value
+    is reproduced when it lies within half a unit of the last printed digit.
+    """
+    text = f"{quoted:g}"
+    decimals = len(text.split(".")[1]) if "." in text else 0
+    return abs(computed - quoted) <= 0.5 * 10 ** (-decimals) + 1e-12
+
+
+def _g(x: float, unit: str = "") -> str:
+    return f"{x:.3g} {unit}".strip() if math.isfinite(x) else str(x)
+
+
+def _cond_rows(res: Any) -> dict[str, Any]:
+    return {c.name: c for c in res.conditions}
+
+
+def reproduce(
+    *, out: str | Path = "nanofb-report", quick: bool = False, seed: int = 0, progress: bool = True
+) -> Reproduction:
+    """Reproduce the paper on its built-in presets and write ``out/report.md`` with PNG figures.
+
+    Parameters
+    ----------
+    out : str or Path
+        Output folder (created).
+    quick : bool
+        Fewer paths and shorter runs (the report says so).
+    seed : int
+        Seed of every ensemble.
+    progress : bool
+        Show progress bars.
+
+    Returns
+    -------
+    Reproduction
+    """
+    t_start = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    settings = RunSettings.for_mode(quick=quick, seed=seed, progress=progress)
+    runner = Runner(settings)
+    fb, unc = PRESETS["paper-feedback"], PRESETS["paper-uncertain"]
+    smooth, sticky = PRESETS["paper-open-loop-smooth"], PRESETS["paper-open-loop-stickslip"]
+    checks = {d.name: check_design(d) for d in (fb, unc, PRESETS["weak-noise"])}
+    v_star = fb.motion.v_star
+
+    # --- simulations -------------------------------------------------------------------
+    open_runs = {
+        "F_f2 = 0.25 nN": runner.run(smooth, "open-loop"),
+        "F_f2 = 15 nN": runner.run(sticky, "open-loop"),
+    }
+    nominal = {"open-loop": open_runs["F_f2 = 15 nN"]}
+    uncertain = {"open-loop": runner.run(unc, "open-loop")}
+    for est in ESTIMATORS:
+        nominal[est] = runner.run(fb, est)
+        uncertain[est] = runner.run(unc, est)
+
+    figures = {
+        "open_loop": _figures.save(_figures.open_loop_figure(open_runs, v_star), out / "open_loop.png"),
+        "feedback": _figures.save(_figures.feedback_figure(nominal, uncertain, v_star), out / "feedback.png"),
+    }
+    from ._sections import analysis_section, weak_noise_section
+
+    analysis_md, analysis_extra = analysis_section(fb, unc, out, figures)
+    weak_md, weak_extra = weak_noise_section(PRESETS["weak-noise"], runner)
+
+    slip = {
+        "open_smooth": stick_slip(open_runs["F_f2 = 0.25 nN"], smooth),
+        "open_sticky": stick_slip(open_runs["F_f2 = 15 nN"], sticky),
+        **{f"fb_{k}": stick_slip(v, fb) for k, v in nominal.items() if k != "open-loop"},
+        **{f"unc_{k}": stick_slip(v, unc) for k, v in uncertain.items()},
+    }
+    stats = {k: v.stationary() for k, v in nominal.items() if v.n_ok >= 2}
+    stats_unc = {k: v.stationary() for k, v in uncertain.items() if v.n_ok >= 2}
+    rows = _rows(fb, unc, checks, slip, stats, stats_unc, settings)
+    conclusions = _conclusions(rows, checks, slip, weak_extra)
+    result = Reproduction(
+        out=out,
+        rows=rows,
+        figures=figures,
+        checks=checks,
+        runs=runner.log,
+        conclusions=conclusions,
+        wall_time_s=time.perf_counter() - t_start,
+        quick=quick,
+        extra={
+            "stick_slip": slip,
+            "stationary": stats,
+            "stationary_uncertain": stats_unc,
+            "analysis": analysis_extra,
+            "weak_noise": weak_extra,
+        },
+    )
+    from ._markdown import write_report
+
+    write_report(result, settings, analysis_md, weak_md)
+    return result
+
+
+def _rows(fb, unc, checks, slip, stats, stats_unc, settings) -> list[Row]:
+    lin = linear_prediction(fb)
+    c_fb, c_unc = _cond_rows(checks[fb.name]), _cond_rows(checks[unc.name])
+    claims = {c.key: c for c in PAPER_CLAIMS}
+    rows: list[Row] = []
+
+    def add(key: str, computed: str, ok: bool | None, why: str) -> None:
+        cl = claims[key]
+        quoted = _g(cl.quoted, cl.unit) if cl.quoted is not None else cl.statement
+        verdict = "not checkable" if ok is None else ("reproduced" if ok else "differs")
+        rows.append(Row(cl, quoted, computed, verdict, why))
+
+    sx, sv = lin["sigma_x_paper_nm"], lin["sigma_v_paper_nm_per_s"]
+    add(
+        "sigma_x_formula",
+        _g(sx, "nm"),
+        printed_match(sx, 0.05),
+        "V_x = D_xi v*/(2 F_f1 (k_c+k_x)) from the Lyapunov equation of the derived system",
+    )
+    add(
+        "sigma_v_formula",
+        _g(sv, "nm/s"),
+        printed_match(sv, 0.38),
+        f"V_v = D_xi v*/(2 F_f1 m) gives {sv:.4g} nm/s, {sv / 0.38:.3g} x the quoted value; "
+        "the quoted number does not follow from the paper's formula and parameters",
+    )
+    paper_run = stats.get("paper")
+    if paper_run is None:
+        add("sigma_x_sim", "no surviving paths", None, "the `paper` estimator ensemble diverged")
+        add("sigma_v_sim", "no surviving paths", None, "the `paper` estimator ensemble diverged")
+    else:
+        s, se = paper_run["sigma_x_nm"], paper_run["sigma_x_se_nm"]
+        add(
+            "sigma_x_sim",
+            f"{s:.3g} +- {se:.2g} nm ({paper_run['n_paths']} paths, `paper` estimator)",
+            abs(s - 0.06) <= max(3 * se, 0.005),
+            f"stationary window {paper_run['window_s'][0]:g}-{paper_run['window_s'][1]:g} s; "
+            "tolerance max(3 SE, half the printed digit)",
+        )
+        add(
+            "sigma_v_sim",
+            f"{paper_run['sigma_v_nm_per_s']:.3g} nm/s (instantaneous v)",
+            abs(paper_run["sigma_v_nm_per_s"] - 0.26) <= 0.005,
+            "the velocity relaxes in m v*/F_f1 = 1.5e-10 s, so its stationary spread is set by "
+            "D_xi/(2 F_f1 m); a value of 0.26 nm/s would need D_xi 3e9 times smaller",
+        )
+    k = c_fb["kI_nominal"]
+    add(
+        "kI_nominal", f"k_I = 1 N/(m s) < {k.rhs:.3g} N/(m s)", k.passed, "Routh-Hurwitz of the derived cubic"
+    )
+    wp, wv = c_fb["weak_noise_position"], c_fb["weak_noise_velocity"]
+    add(
+        "weak_noise",
+        f"position ratio {wp.ratio:.3g} ({'pass' if wp.passed else 'FAIL'}), "
+        f"velocity ratio {wv.ratio:.3g} ({'pass' if wv.passed else 'FAIL'})",
+        wp.passed and wv.passed,
+        "D_xi << 2 F_f1 m v* = 3e-10 nN^2 s is violated by the paper's D_xi = 0.01 nN^2 s",
+    )
+    f = c_fb["filtering"]
+    add("filtering", f"gamma_ft T = {f.ratio:.3g}", f.passed, "margin 10 for '<<'")
+    dx = c_unc["uncertainty_delta_x"]
+    add(
+        "delta_x",
+        f"Delta_x = {dx.lhs:.3g} N/m vs k_c + k_x = {dx.rhs:.3g} N/m",
+        dx.passed,
+        "the lattice-constant term 2 pi F_f2 |Da|/a^2 = 15.1 N/m alone exceeds k_c + k_x",
+    )
+    kr = c_unc["kI_robust"]
+    add(
+        "kI_robust",
+        f"bound = {kr.rhs:.3g} N/(m s)",
+        kr.passed,
+        "the bound is negative because Delta_x > k_c + k_x",
+    )
+    add(
+        "open_loop_smooth",
+        f"stick-slip index {slip['open_smooth'].index:.3g}",
+        not slip["open_smooth"].present,
+        "criterion: max windowed velocity / v* > 2 (README, validate)",
+    )
+    add(
+        "open_loop_stickslip",
+        f"stick-slip index {slip['open_sticky'].index:.3g}",
+        slip["open_sticky"].present,
+        "same criterion",
+    )
+    fbp = slip["fb_paper"]
+    add(
+        "feedback_suppresses",
+        "; ".join(f"{e}: index {slip['fb_' + e].index:.3g}" for e in ESTIMATORS)
+        + f"; open loop: {slip['open_sticky'].index:.3g}",
+        (not fbp.present) and slip["open_sticky"].present,
+        "the `paper` realization is the paper's causal controller; `analysis`/`ideal` are idealizations",
+    )
+    ur = stats_unc.get("paper")
+    if ur is None:
+        add("robust_tracking", "no surviving paths", False, "the uncertain ensemble diverged")
+    else:
+        err, a = ur["mean_error_nm"], unc.true_plant().a
+        add(
+            "robust_tracking",
+            f"mean error {err:.3g} +- {ur['mean_error_se_nm']:.2g} nm, "
+            f"stick-slip index {slip['unc_paper'].index:.3g}",
+            abs(err) < a / 4 and not slip["unc_paper"].present,
+            "reproduced if |E(x) - x*| < a/4 in the stationary window and no stick-slip",
+        )
+    add(
+        "charpoly",
+        "s^3 + w_v/m s^2 + w_x/m s + kappa k_I/m (derived)",
+        False,
+        "the paper's cubic misses the factor 1/m on w_v, w_x and k_I",
+    )
+    return rows
+
+
+def _conclusions(rows, checks, slip, weak) -> list[str]:
+    v = {r.claim.key: r.verdict for r in rows}
+    out = []
+    both = v["open_loop_stickslip"] == v["open_loop_smooth"] == "reproduced"
+    out.append(
+        "Open loop: stick-slip for F_f2 = 15 nN and smooth sliding for 0.25 nN are "
+        f"{'confirmed' if both else 'NOT both confirmed'} by the simulator."
+    )
+    out.append(
+        f"Feedback with the paper's causal estimator: stick-slip "
+        f"{'suppressed' if not slip['fb_paper'].present else 'NOT suppressed'} "
+        f"(index {slip['fb_paper'].index:.3g} vs {slip['open_sticky'].index:.3g} open loop)."
+    )
+    out.append(
+        "The paper's own example violates its weak-noise velocity condition and, with its stated "
+        "uncertainties, its bound Delta_x < k_c + k_x; its robustness claim is not covered by its theory."
+    )
+    out.append(
+        "The quoted sigma_v (0.38 and 0.26 nm/s) does not follow from the model; sigma_x = 0.05 nm does."
+    )
+    if weak:
+        out.append(weak.get("conclusion", ""))
+    return [c for c in out if c]

@@ -1,0 +1,100 @@
+"""The simulation runs of the reproduction, with their settings and progress."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Any
+
+from .._params import Design, DesignError
+
+__all__ = ["RunSettings", "Runner", "output_interval"]
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """Size of the reproduction's ensembles.
+
+    Parameters
+    ----------
+    n_paths : int
+        Paths per ensemble (the paper averages 20).
+    t_end : float
+        Duration of each run [s].
+    seed : int
+        Seed of every ensemble (each run uses ``seed`` with its own path streams).
+    save_every : float or None
+        Output interval [s]; default a multiple of the controller period
+        ``T/100`` close to an eighth of the stick-slip window ``a/(4 v*)``.
+    progress : bool
+        Show progress bars.
+    """
+
+    n_paths: int = 20
+    t_end: float = 20.0
+    seed: int = 0
+    save_every: float | None = None
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n_paths, bool) or not isinstance(self.n_paths, int) or self.n_paths < 2:
+            raise DesignError("--paths", f"need an integer >= 2, got {self.n_paths!r}")
+        if not self.t_end > 0:
+            raise DesignError("--t-end", f"must be > 0, got {self.t_end!r}")
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise DesignError("--seed", f"must be a non-negative integer, got {self.seed!r}")
+
+    @classmethod
+    def for_mode(cls, *, quick: bool, seed: int = 0, progress: bool = True) -> RunSettings:
+        """Default (20 paths, 20 s, the paper's experiment) or quick (6 paths, 3 s)."""
+        if quick:
+            return cls(n_paths=6, t_end=3.0, seed=seed, progress=progress)
+        return cls(seed=seed, progress=progress)
+
+
+def output_interval(design: Design, t_end: float) -> float:
+    """A multiple of the default controller period ``T/100`` resolving the stick-slip window.
+
+    About an eighth of ``a/(4 v*)`` (a quarter lattice period), and no finer
+    than ``t_end / 20000``.
+    """
+    Ts = design.controller.T / 100.0
+    target = max(design.true_plant().a / (32.0 * design.motion.v_star), t_end / 20000.0)
+    return Ts * max(1, int(target // Ts))
+
+
+class Runner:
+    """Runs and caches the ensembles of one reproduction."""
+
+    def __init__(self, settings: RunSettings):
+        self.settings = settings
+        self._cache: dict[tuple[str, str], Any] = {}
+        self.log: list[dict[str, Any]] = []
+
+    @property
+    def progress(self) -> bool:
+        return self.settings.progress and not os.environ.get("NANOFB_NO_PROGRESS")
+
+    def run(
+        self, design: Design, controller: str, *, n_paths: int | None = None, t_end: float | None = None
+    ) -> Any:
+        """Simulate ``design`` under ``controller`` (cached by design name and controller)."""
+        from ..sim import simulate
+
+        key = (design.name, controller)
+        if key in self._cache:
+            return self._cache[key]
+        s = self.settings
+        t_end = s.t_end if t_end is None else t_end
+        res = simulate(
+            design,
+            controller=controller,
+            t_end=t_end,
+            n_paths=s.n_paths if n_paths is None else n_paths,
+            seed=s.seed,
+            save_every=s.save_every if s.save_every is not None else output_interval(design, t_end),
+            progress=self.progress,
+        )
+        self._cache[key] = res
+        self.log.append({"design": design.name, "controller": controller, **res.summary()})
+        return res
