@@ -29,7 +29,7 @@ import numpy as np
 from .._params import Design
 from ._expm import expm_batch
 from ._floquet import _batch, periodic_matrix
-from ._statespace import ORDER, design_values, error_realization
+from ._statespace import ORDER, IllConditionedLyapunov, design_values, error_realization
 
 __all__ = ["CovarianceResult", "stationary_covariance", "PeriodicResult", "periodic_response"]
 
@@ -47,11 +47,16 @@ class CovarianceResult:
         ``{"V_x": nm**2, "V_v": nm**2/s**2}`` (ideal estimator, no integrator).
     theta : float
         Controller phase of the frozen system [rad].
+    method : str
+        ``"lyap"`` (``control.lyap`` on the scaled realization) or ``"closed form"``
+        (the symbolic Lyapunov solution, used when the eigenvalues span more
+        than double precision separates; see :class:`IllConditionedLyapunov`).
     """
 
     P: np.ndarray
     paper: dict
     theta: float
+    method: str = "lyap"
 
     @property
     def V_x(self) -> float:
@@ -120,7 +125,15 @@ def stationary_covariance(design: Design, *, theta: float = 0.0, uncertain: bool
                          "no stationary covariance")
     values = design_values(design, theta=theta, **gains)
     Pp = symbolic_covariance("paper").numeric(values)
-    return CovarianceResult(r.covariance(), {"V_x": float(Pp[0, 0]), "V_v": float(Pp[1, 1])}, float(theta))
+    paper = {"V_x": float(Pp[0, 0]), "V_v": float(Pp[1, 1])}
+    try:
+        return CovarianceResult(r.covariance(), paper, float(theta))
+    except IllConditionedLyapunov:
+        unc = uncertain if uncertain is not None else design.uncertainty is not None
+        full = symbolic_covariance("full", uncertain=bool(unc)).numeric(values)
+        P = np.zeros((4, 4))
+        P[np.ix_([0, 1, 3], [0, 1, 3])] = full
+        return CovarianceResult(P, paper, float(theta), "closed form")
 
 
 @dataclass(frozen=True)

@@ -43,6 +43,7 @@ from ._statespace import design_values, graded_scales, scale_matrix
 
 __all__ = [
     "METHODS",
+    "FLOQUET_METHODS",
     "monodromy",
     "FloquetResult",
     "floquet_from_matrix",
@@ -67,6 +68,7 @@ def _cf4(A_fun: Callable, t0: np.ndarray, h: float) -> np.ndarray:
 
 #: Step-propagator methods: ``method(A_fun, t0, h) -> (..., N, n, n)``; ``(order, function)``.
 METHODS: dict[str, tuple[int, Callable]] = {"midpoint": (2, _midpoint), "cf4": (4, _cf4)}
+FLOQUET_METHODS = METHODS
 
 
 def _ordered_product(E: np.ndarray) -> np.ndarray:
@@ -222,7 +224,8 @@ def _batch(gains: dict[str, Any]) -> tuple[tuple[int, ...], dict[str, np.ndarray
     return batch, {k: np.broadcast_to(a, batch) for k, a in arrays.items()}
 
 
-def periodic_matrix(design: Design, *, scaled: bool = True, **gains: Any) -> tuple[Callable, float, np.ndarray]:
+def periodic_matrix(design: Design, *, scaled: bool = True,
+                    **gains: Any) -> tuple[Callable, float, np.ndarray]:
     """``A(t)`` of the uncertain error system with ``theta = 2 pi t/P``, ``theta_p = theta + Dphi``.
 
     The derived ``A`` is affine in ``cos(theta), sin(theta)`` for a locked plant

@@ -10,7 +10,8 @@ import numpy as np
 from .._params import Design
 from ._curves import Curve, analytic_curves, bisect_curves
 from ._floquet import floquet_spectral_radius, frozen_hurwitz_min
-from ._robust import PHASE_MODELS, monte_carlo_robust, resolve_phase, robust_hurwitz_min
+from ._monte_carlo import monte_carlo_robust
+from ._robust import PHASE_MODELS, resolve_phase, robust_hurwitz_min
 from ._statespace import graded_scales, scale_matrix
 
 __all__ = ["AXES", "AXIS_UNITS", "RegionResult", "FloquetRegion", "stability_region", "axis_values"]
@@ -35,7 +36,8 @@ def _is_log(a: np.ndarray) -> bool:
     return bool(np.allclose(d, d[0], rtol=1e-6)) and not bool(np.allclose(np.diff(a), a[1] - a[0], rtol=1e-6))
 
 
-def _parse_axes(given: dict[str, Any], axes: tuple[str, str] | None) -> tuple[str, np.ndarray, str, np.ndarray, dict]:
+def _parse_axes(given: dict[str, Any],
+                axes: tuple[str, str] | None) -> tuple[str, np.ndarray, str, np.ndarray, dict]:
     arrays, fixed = {}, {}
     for k, v in given.items():
         if v is None:
@@ -194,7 +196,8 @@ def _nominal(values: dict, X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np
     max_real = np.empty(A.shape[0])
     for start in range(0, A.shape[0], _EIG_CHUNK):
         blk = A[start : start + _EIG_CHUNK]
-        max_real[start : start + _EIG_CHUNK] = np.linalg.eigvals(scale_matrix(blk, graded_scales(blk))).real.max(-1)
+        ev = np.linalg.eigvals(scale_matrix(blk, graded_scales(blk)))
+        max_real[start : start + _EIG_CHUNK] = ev.real.max(axis=-1)
     max_real = max_real.reshape(shape)
     return hurwitz, max_real < 0, max_real
 
@@ -292,7 +295,8 @@ def stability_region(
             masks[model] = np.all(H > 0, axis=-1) & gamma_pos
             scale = np.abs(H).reshape(-1, 3).max(axis=0) + np.finfo(float).tiny
 
-            def margin(xv: np.ndarray, yv: np.ndarray, model: str = model, scale: np.ndarray = scale) -> np.ndarray:
+            def margin(xv: np.ndarray, yv: np.ndarray, model: str = model,
+                       scale: np.ndarray = scale) -> np.ndarray:
                 h, _ = robust_hurwitz_min({**values, xn: xv, yn: yv}, half, phase=model)
                 return (h / scale).min(axis=-1)
 

@@ -34,6 +34,7 @@ __all__ = [
     "graded_scales",
     "scale_matrix",
     "lyap_refined",
+    "IllConditionedLyapunov",
     "system_for",
 ]
 
@@ -117,6 +118,28 @@ def scale_matrix(A: np.ndarray, s: np.ndarray) -> np.ndarray:
     return As[..., idx[:, None], idx[None, :]]
 
 
+class IllConditionedLyapunov(ArithmeticError):
+    """The eigenvalues span more than double precision can separate (LAPACK would perturb ``A``)."""
+
+
+def _lyap(A: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    import warnings
+
+    import control
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        X = control.lyap(A, Q)
+    for w in caught:
+        if "eigenvalue pair" in str(w.message):
+            ev = np.linalg.eigvals(A)
+            raise IllConditionedLyapunov(
+                f"eigenvalues from {np.abs(ev).min():.3g} to {np.abs(ev).max():.3g} 1/s cannot be separated "
+                "in double precision; use the closed form nanofb.symbolic.stationary_covariance")
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return X
+
+
 def lyap_refined(A: np.ndarray, Q: np.ndarray, *, refine: int = 1) -> np.ndarray:
     """Solve ``A X + X A^T + Q = 0`` with ``control.lyap`` and refine the residual.
 
@@ -135,16 +158,21 @@ def lyap_refined(A: np.ndarray, Q: np.ndarray, *, refine: int = 1) -> np.ndarray
     -------
     ndarray
         Symmetric solution ``X``.
-    """
-    import control
 
-    X = control.lyap(A, Q)
+    Raises
+    ------
+    IllConditionedLyapunov
+        If LAPACK reports eigenvalue pairs it cannot separate (then it would
+        silently perturb ``A``): e.g. ``k_I -> 0`` puts the integrator pole near
+        ``-1e-10 /s`` beside the velocity pole at ``-7e9 /s``.
+    """
+    X = _lyap(A, Q)
     X = 0.5 * (X + X.T)
     AL, QL, XL = (np.asarray(M, dtype=np.longdouble) for M in (A, Q, X))
     for _ in range(refine):
         R = AL @ XL + XL @ AL.T + QL
         R = 0.5 * (R + R.T)
-        dX = control.lyap(A, np.asarray(R, dtype=float))
+        dX = _lyap(A, np.asarray(R, dtype=float))
         XL = XL + 0.5 * (dX + dX.T)
     return np.asarray(XL, dtype=float)
 
@@ -253,4 +281,5 @@ def error_realization(
     values = design_values(design, theta=theta, theta_p=theta_p, **overrides)
     A = es.A_numeric(values)
     nominal = system_for(design, False).A_numeric(values)
-    return ErrorRealization(A=A, G=es.G_numeric(values), w0=es.w0_numeric(values), scales=graded_scales(nominal))
+    return ErrorRealization(A=A, G=es.G_numeric(values), w0=es.w0_numeric(values),
+                            scales=graded_scales(nominal))

@@ -29,6 +29,7 @@ from ..symbolic import (
     paper_bounds,
     stationary_covariance,
 )
+from ..symbolic._cache import disk_cached
 from ..symbolic._symbols import GAIN_KEYS
 from ._result import Condition
 from ._robust import worst_case
@@ -75,7 +76,7 @@ def _solve_for(expr: sp.Expr, symbol: sp.Symbol) -> sp.Expr:
     return sp.factor(sp.cancel(-offset / slope))
 
 
-@lru_cache(maxsize=1)
+@disk_cached
 def _uncertain_exprs() -> dict[str, sp.Expr]:
     es = error_system(True)
     return {
@@ -103,8 +104,40 @@ def _kI_robust_exact(values: Mapping[str, float], travel: float) -> tuple[float,
     return float(values["k_I"]), worst_case(ex["kI_star"], values, travel=travel).value, syms
 
 
-@lru_cache(maxsize=1)
-def _specs() -> dict[str, _Spec]:
+#: name, relation, internal unit, source, needs an uncertainty section, description
+_EXPR_CONDITIONS: tuple[tuple[str, str, str, str, bool, str], ...] = (
+    ("filtering", "<<", "1/s", "Filtering condition", False,
+     "Window filter decays little over its window, gamma_ft << 1/T (the appendix's approximation)."),
+    ("weak_noise_position", "<<", "nN**2*s", "Tiny fluctuation condition", False,
+     "Stationary position variance V_x (paper model) small against a**2."),
+    ("weak_noise_velocity", "<<", "nN**2*s", "Tiny fluctuation condition", False,
+     "Stationary velocity variance V_v small against v***2 (needed to linearize ln v)."),
+    ("kI_nominal", "<", "nN/(nm*s)", "kI without uncertainties", False,
+     "Routh-Hurwitz of the nominal cubic: k_I below F_f1 (k_c + k_x)/(m v*)."),
+    ("weak_noise_position_kI", "<<", "nN**2*s", _DOC + "weak-noise-with-the-integrator", False,
+     "Exact stationary V_x with the integrator (Lyapunov of (dx, dv, q)) small against a**2."),
+    ("estimator_loop_well_posed", "<", "nN/nm", _DOC + "estimator-loop-well-posed", False,
+     "xhat = u(xhat) - Fhat/k_c has a unique solution for every Fhat: 2 pi F_f2/a < k_c + k_x."),
+    ("filter_dc_gain", "<<", "nm", _DOC + "filter-dc-gain", False,
+     "Static estimation bias (1 - H(0)) (F_f0 + F_f1 ln(v*/v_1))/k_c small against a/(2 pi)."),
+    ("filter_lattice_tracking", "<<", "nm", _DOC + "filter-lattice-tracking", False,
+     "Estimation error |1 - H(i 2 pi v*/a)| F_f2/k_c from the lattice compensation, small against a/(2 pi)."),
+    ("measurement_noise", "<<", "nm", _DOC + "measurement-noise", False,
+     "Standard deviation of xhat from the filtered force-measurement noise small against a/(2 pi)."),
+    ("uncertainty_delta_x", "<", "nN/nm", "Bounds of the uncertainties", True,
+     "The paper's first-order stiffness loss Delta_x below k_c + k_x."),
+    ("uncertainty_F_f1", "<", "nN", "Bounds of the uncertainties", True,
+     "Friction slope stays positive: |DF_f1| < F_f1."),
+    ("kI_robust", "<", "nN/(nm*s)", "Upper bound of kI", True,
+     "The paper's robust bound (F_f1 - |DF_f1|)(k_c + k_x - Delta_x)/(m v*)."),
+    ("lattice_mismatch_travel", "<<", "nm", _DOC + "lattice-mismatch-travel", True,
+     "Travel small against the travel over which Da drifts the plant lattice phase by 1 rad."),
+)
+
+
+@disk_cached
+def _spec_exprs() -> dict[str, tuple[sp.Expr, sp.Expr]]:
+    """``name -> (lhs, rhs)`` of every expression condition (derived, cached on disk)."""
     paper_cov = stationary_covariance("paper")
     full_cov = stationary_covariance("full")
     es = error_system(False)
@@ -114,43 +147,30 @@ def _specs() -> dict[str, _Spec]:
     # worst-case phase drift 2 pi L |1/(a+Da) - 1/a| over the box, solved for drift = 1 rad
     drift = sp.Abs(2 * sp.pi * TRAVEL * (1 / (S["a"] + S["Da"]) - 1 / S["a"])).subs(S["Da"], -sp.Abs(S["Da"]))
     travel_1rad = _solve_for(sp.simplify(drift) - 1, TRAVEL)
-    specs = [
-        ("filtering", "<<", "1/s", "Filtering condition", False, S["gamma_ft"], 1 / S["T"],
-         "Window filter decays little over its window, gamma_ft << 1/T (the appendix's approximation)."),
-        ("weak_noise_position", "<<", "nN**2*s", "Tiny fluctuation condition", False, S["D_xi"],
-         sp.simplify(S["D_xi"] * S["a"] ** 2 / paper_cov.variance("dx")),
-         "Stationary position variance V_x (paper model) small against a**2."),
-        ("weak_noise_velocity", "<<", "nN**2*s", "Tiny fluctuation condition", False, S["D_xi"],
-         sp.simplify(S["D_xi"] * S["v_star"] ** 2 / paper_cov.variance("dv")),
-         "Stationary velocity variance V_v small against v***2 (needed to linearize ln v)."),
-        ("kI_nominal", "<", "nN/(nm*s)", "kI without uncertainties", False, S["k_I"],
-         _solve_for(es.hurwitz[1], S["k_I"]),
-         "Routh-Hurwitz of the nominal cubic: k_I below F_f1 (k_c + k_x)/(m v*)."),
-        ("weak_noise_position_kI", "<<", "nN**2*s", _DOC + "weak-noise-with-the-integrator", False, S["D_xi"],
-         sp.simplify(S["D_xi"] * S["a"] ** 2 / full_cov.variance("dx")),
-         "Exact stationary V_x with the integrator (Lyapunov of (dx, dv, q)) small against a**2."),
-        ("estimator_loop_well_posed", "<", "nN/nm", _DOC + "estimator-loop-well-posed", False,
-         swing, stiffness,
-         "xhat = u(xhat) - Fhat/k_c has a unique solution for every Fhat: 2 pi F_f2/a < k_c + k_x."),
-        ("filter_dc_gain", "<<", "nm", _DOC + "filter-dc-gain", False, estimator_static_bias(), lattice_rad,
-         "Static estimation bias (1 - H(0)) (F_f0 + F_f1 ln(v*/v_1))/k_c small against a/(2 pi)."),
-        ("filter_lattice_tracking", "<<", "nm", _DOC + "filter-lattice-tracking", False,
-         estimator_lattice_error(), lattice_rad,
-         "Estimation error |1 - H(i 2 pi v*/a)| F_f2/k_c from the lattice compensation, small against "
-         "a/(2 pi)."),
-        ("measurement_noise", "<<", "nm", _DOC + "measurement-noise", False, estimator_noise(), lattice_rad,
-         "Standard deviation of xhat from the filtered force-measurement noise small against a/(2 pi)."),
-        ("uncertainty_delta_x", "<", "nN/nm", "Bounds of the uncertainties", True, pb["delta_x"],
-         first_order_stiffness()[0], "The paper's first-order stiffness loss Delta_x below k_c + k_x."),
-        ("uncertainty_F_f1", "<", "nN", "Bounds of the uncertainties", True,
-         sp.simplify(S["F_f1"] - pb["F_f1_min"]), S["F_f1"],
-         "Friction slope stays positive: |DF_f1| < F_f1."),
-        ("kI_robust", "<", "nN/(nm*s)", "Upper bound of kI", True, S["k_I"], pb["kI_max"],
-         "The paper's robust bound (F_f1 - |DF_f1|)(k_c + k_x - Delta_x)/(m v*)."),
-    ]
+    D_xi = S["D_xi"]
+    return {
+        "filtering": (S["gamma_ft"], 1 / S["T"]),
+        "weak_noise_position": (D_xi, sp.simplify(D_xi * S["a"] ** 2 / paper_cov.variance("dx"))),
+        "weak_noise_velocity": (D_xi, sp.simplify(D_xi * S["v_star"] ** 2 / paper_cov.variance("dv"))),
+        "kI_nominal": (S["k_I"], _solve_for(es.hurwitz[1], S["k_I"])),
+        "weak_noise_position_kI": (D_xi, sp.simplify(D_xi * S["a"] ** 2 / full_cov.variance("dx"))),
+        "estimator_loop_well_posed": (swing, stiffness),
+        "filter_dc_gain": (estimator_static_bias(), lattice_rad),
+        "filter_lattice_tracking": (estimator_lattice_error(), lattice_rad),
+        "measurement_noise": (estimator_noise(), lattice_rad),
+        "uncertainty_delta_x": (pb["delta_x"], first_order_stiffness()[0]),
+        "uncertainty_F_f1": (sp.simplify(S["F_f1"] - pb["F_f1_min"]), S["F_f1"]),
+        "kI_robust": (S["k_I"], pb["kI_max"]),
+        "lattice_mismatch_travel": (TRAVEL, travel_1rad),
+    }
+
+
+@lru_cache(maxsize=1)
+def _specs() -> dict[str, _Spec]:
+    exprs = _spec_exprs()
     out = {
-        name: _Spec(name, rel, unit, src, desc, unc, _expr_sides(lhs, rhs))
-        for name, rel, unit, src, unc, lhs, rhs, desc in specs
+        name: _Spec(name, rel, unit, src, desc, unc, _expr_sides(*exprs[name]))
+        for name, rel, unit, src, unc, desc in _EXPR_CONDITIONS
     }
     out["uncertainty_delta_x_exact"] = _Spec(
         "uncertainty_delta_x_exact", "<", "nN/nm", _DOC + "exact-robust-conditions",
@@ -161,11 +181,6 @@ def _specs() -> dict[str, _Spec]:
         "kI_robust_exact", "<", "nN/(nm*s)", _DOC + "exact-robust-conditions",
         "k_I below the exact Hurwitz bound minimized over the box, theta and the drift over the travel.",
         True, _kI_robust_exact,
-    )
-    out["lattice_mismatch_travel"] = _Spec(
-        "lattice_mismatch_travel", "<<", "nm", _DOC + "lattice-mismatch-travel",
-        "Travel small against the travel over which Da drifts the plant lattice phase by 1 rad.",
-        True, _expr_sides(TRAVEL, travel_1rad),
     )
     return out
 

@@ -26,7 +26,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import sympy as sp
-from scipy.optimize import minimize
 
 from ..symbolic import numeric_function
 from ..symbolic._symbols import UNCERTAINTY_KEYS
@@ -81,6 +80,8 @@ def worst_case(expr: sp.Expr, values: Mapping[str, float], *, travel: float) -> 
     -------
     WorstCase
     """
+    from scipy.optimize import minimize
+
     fn = numeric_function(expr)
     free = set(fn.arg_names)
     box_keys = [k for k in UNCERTAINTY_KEYS if k in free and k not in ("Da", "Dphi")]

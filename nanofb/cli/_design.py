@@ -96,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
         width = max(len(m.name) for m in result.margins)
         for m in result.margins:
             state = "pass" if m.passed else "FAIL"
-            kind = "adjustable" if m.adjustable else "fixed by plant/travel"
+            kind = "adjustable" if m.adjustable else ("not varied" if m.gain_dependent else "fixed by plant")
             marg = f"{m.margin:+.3g}" if math.isfinite(m.margin) else ("+inf" if m.margin > 0 else "-inf")
             tail = f"  needs: {m.need.split(': ', 1)[1]}" if m.need else ""
             print(f"  {m.name:{width}s}  {state}  margin {marg:>7s} decades  {kind}{tail}")

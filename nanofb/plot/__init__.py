@@ -1,9 +1,9 @@
 """Matplotlib helpers; every function returns a :class:`PlotHandle` (figure, axes, lines)."""
 
+from ._covariance import plot_covariance as plot_covariance
+from ._covariance import plot_periodic as plot_periodic
 from ._floquet import plot_multipliers as plot_multipliers
+from ._gain_design import plot_gain_design as plot_gain_design
 from ._handle import PlotHandle as PlotHandle
 from ._region import axis_label as axis_label
 from ._region import plot_region as plot_region
-from ._covariance import plot_covariance as plot_covariance
-from ._covariance import plot_periodic as plot_periodic
-from ._gain_design import plot_gain_design as plot_gain_design

@@ -76,7 +76,8 @@ def plot_region(result: Any, ax: Any = None) -> PlotHandle:
     for c in nominal:
         h.add("nominal", ax.plot(c.x, c.y, color=_COLORS["nominal"], lw=1.6))
     if nominal:
-        legend.append(Line2D([], [], color=_COLORS["nominal"], lw=1.6, label="nominal Routh-Hurwitz boundary"))
+        legend.append(Line2D([], [], color=_COLORS["nominal"], lw=1.6,
+                             label="nominal Routh-Hurwitz boundary"))
 
     if result.paper_robust is not None:
         h.add("paper", _edge(ax, x, y, result.paper_robust, colors=_COLORS["paper"], linestyles="--",
@@ -97,7 +98,8 @@ def plot_region(result: Any, ax: Any = None) -> PlotHandle:
         for k in others:
             for c in (c for c in result.curves if c.kind == f"robust-{k}"):
                 h.add("robust-other", ax.plot(c.x, c.y, color="darkgreen", ls=":", lw=1.8))
-            legend.append(Line2D([], [], color="darkgreen", ls=":", lw=1.8, label=f"exact robust ({k} phases)"))
+            legend.append(Line2D([], [], color="darkgreen", ls=":", lw=1.8,
+                                 label=f"exact robust ({k} phases)"))
 
     mc = result.monte_carlo
     if mc is not None:
@@ -117,7 +119,8 @@ def plot_region(result: Any, ax: Any = None) -> PlotHandle:
         h.add("frozen", _edge(ax, fl.x, fl.y, fl.frozen_stable, colors=_COLORS["floquet"], linestyles="--"))
         legend.append(Line2D([], [], color=_COLORS["floquet"], lw=1.8, label="Floquet stability boundary"))
         legend.append(Line2D([], [], color=_COLORS["floquet"], ls="--", label="frozen-time boundary"))
-        legend.append(Patch(color=_COLORS["floquet"], alpha=0.18, label="Floquet-stable, frozen-time unstable"))
+        legend.append(Patch(color=_COLORS["floquet"], alpha=0.18,
+                            label="Floquet-stable, frozen-time unstable"))
 
     x0, y0 = result.design_point
     h.add("design", ax.plot([x0], [y0], marker="*", ms=14, color="crimson", mec="k", ls=""))

@@ -21,8 +21,11 @@ Built-in estimators
     ``c = (1 - r)/(gamma Ts)``; its DC gain is exactly the continuous one,
     ``(1 - e^{-gamma T})/(gamma T)``. The history before ``t = 0`` is the
     force consistent with the initial estimate, ``k_c (u_0 - xhat_0)``.
-    Loop rule: ``xhat_k = u_{k-1} - Fhat_k / k_c``, i.e. the control that was
-    held over the interval just measured (causal, always well defined).
+    Loop rule (``paper``): solve ``xhat_k = u(xhat_k) - Fhat_k/k_c`` at the
+    sample (causal: it uses measurements up to ``t_k`` only) and take the
+    root nearest to ``xhat_{k-1}``; the number of roots is recorded.
+    ``paper-zoh`` uses ``xhat_k = u_{k-1} - Fhat_k/k_c`` instead, which with
+    the paper's gains is an unstable discrete loop (documented, measured).
     ``analysis``: ``xhat_k = x(t_k) + dxhat0 exp(-gamma_ft t_k)``, the
     estimator the paper's analysis assumes.
     ``ideal``: ``xhat_k = x(t_k)``.
@@ -43,6 +46,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .._params import Design, DesignError
 
@@ -139,12 +143,24 @@ class Controller:
 
 
 class PaperEstimator(Estimator):
-    """The paper's window filter and position estimate, realized causally."""
+    """The paper's window filter and position estimate ``xhat = u - Fhat/k_c``, realized causally.
+
+    ``rule`` resolves the algebraic loop between ``xhat`` and ``u``:
+    ``"solve"`` solves ``xhat_k = u(xhat_k) - Fhat_k/k_c`` at each sample and
+    takes the root nearest to ``xhat_{k-1}`` (needs a law with ``solve_loop``);
+    ``"zoh"`` uses the control held over the last interval,
+    ``xhat_k = u_{k-1} - Fhat_k/k_c`` (explicit, but with the paper's law the
+    loop ``u_{k-1} -> u_k`` has gain ``(F_f2 2 pi/a cos - k_x)/k_c``, magnitude
+    far above 1: it diverges within a few samples).
+    """
 
     uses_control = True
 
-    def __init__(self, design: Design, *, Ts: float, n_paths: int):
+    def __init__(self, design: Design, *, Ts: float, n_paths: int, rule: str = "solve"):
         super().__init__(design, Ts=Ts, n_paths=n_paths)
+        if rule not in ("solve", "zoh"):
+            raise ValueError(f"unknown loop rule {rule!r}; known: solve, zoh")
+        self.rule = rule
         c = design.controller
         n = c.T / Ts
         self.N = int(round(n))
@@ -170,7 +186,8 @@ class PaperEstimator(Estimator):
         self.S = f0 * self.powers.sum()
         self.Fhat = self.gain * self.S
 
-    def update(self, y, u_prev):
+    def filter(self, y: Measurement) -> np.ndarray:
+        """Feed the measurement of sample ``k`` and return ``Fhat_k``."""
         i = y.k % self.N
         old = self.buf[i].copy()
         self.buf[i] = y.F_m
@@ -180,7 +197,10 @@ class PaperEstimator(Estimator):
         else:
             self.S = self.r * self.S + y.F_m - self.rN * old
         self.Fhat = self.gain * self.S
-        return u_prev - self.Fhat / self.design.plant.k_c
+        return self.Fhat
+
+    def update(self, y, u_prev):
+        return u_prev - self.filter(y) / self.design.plant.k_c
 
 
 class AnalysisEstimator(Estimator):
@@ -217,6 +237,87 @@ def loop_root_count(rhs: np.ndarray, *, K: float, A: float, a: float) -> np.ndar
     hi = np.floor((rhs + H) / period)
     lo = np.ceil((rhs - H) / period)
     return (1 + 2 * np.maximum(hi - lo + 1, 0)).astype(np.int64)
+
+
+@njit(cache=True)
+def _g(y, K, A, b, r):
+    return K * y - A * math.sin(b * y) - r
+
+
+@njit(cache=True)
+def _root_on(lo, hi, K, A, b, r):
+    """Root of the monotone ``g`` on ``[lo, hi]`` (sign change assumed): safeguarded Newton."""
+    glo = _g(lo, K, A, b, r)
+    y = 0.5 * (lo + hi)
+    for _ in range(200):
+        gy = _g(y, K, A, b, r)
+        if gy == 0.0:
+            return y
+        if (gy > 0.0) == (glo > 0.0):
+            lo, glo = y, gy
+        else:
+            hi = y
+        dg = K - A * b * math.cos(b * y)
+        yn = y - gy / dg if dg != 0.0 else 0.5 * (lo + hi)
+        if not lo < yn < hi:
+            yn = 0.5 * (lo + hi)
+        if abs(yn - y) <= 1e-15 * (abs(y) + 1e-300) or hi - lo <= 4e-16 * (abs(y) + 1e-300):
+            return yn
+        y = yn
+    return y
+
+
+@njit(cache=True)
+def _edge(m, a, y1):
+    """Boundary ``e_m`` of the monotone pieces: ``e_2j = j a - y1``, ``e_2j+1 = j a + y1``."""
+    j = m // 2
+    return j * a + (y1 if m - 2 * j == 1 else -y1)
+
+
+@njit(cache=True)
+def nearest_roots(rhs, yprev, K, A, a):
+    """Root of ``K y - A sin(2 pi y/a) = rhs`` nearest to ``yprev``, elementwise (``K > 0``).
+
+    ``g(y) = K y - A sin(2 pi y/a)`` is monotone on the pieces ``[e_m, e_m+1]``
+    between its critical points; pieces are visited outward from the one
+    holding ``yprev`` until no unvisited piece can hold a nearer root.
+    """
+    out = np.empty(rhs.shape[0])
+    b = 2.0 * math.pi / a
+    if A * b <= K:
+        for i in range(rhs.shape[0]):
+            r = rhs[i]
+            out[i] = _root_on((r - A) / K - 1e-12, (r + A) / K + 1e-12, K, A, b, r)
+        return out
+    y1 = math.acos(K / (A * b)) / b
+    lmin = min(2.0 * y1, a - 2.0 * y1)
+    for i in range(rhs.shape[0]):
+        r = rhs[i]
+        lo_all, hi_all = (r - A) / K, (r + A) / K
+        yp = min(max(yprev[i], lo_all), hi_all)  # all roots lie in [lo_all, hi_all]
+        j = math.floor((yp + y1) / a)
+        m0 = 2 * j if yp < j * a + y1 else 2 * j + 1
+        best, bestd = yp, math.inf
+        for ring in range(0, 1000000):
+            if (ring - 1) * lmin > bestd:
+                break
+            inside = False
+            for m in (m0 - ring, m0 + ring):
+                lo, hi = _edge(m, a, y1), _edge(m + 1, a, y1)
+                if hi < lo_all or lo > hi_all:
+                    continue
+                inside = True
+                glo, ghi = _g(lo, K, A, b, r), _g(hi, K, A, b, r)
+                if (glo <= 0.0) != (ghi <= 0.0) or glo == 0.0:
+                    y = _root_on(lo, hi, K, A, b, r)
+                    if abs(y - yp) < bestd:
+                        best, bestd = y, abs(y - yp)
+                if ring == 0:
+                    break
+            if not inside and bestd < math.inf:
+                break
+        out[i] = best
+    return out
 
 
 class PaperLaw(Law):
@@ -260,6 +361,15 @@ class PaperLaw(Law):
         rhs = K * d.motion.v_star * t + self.F_mean - c.k_I * (self.q + 0.5 * self.Ts * self.e_prev) - Fhat
         return loop_root_count(rhs, K=K, A=p.F_f2, a=p.a)
 
+    def solve_loop(self, t: float, Fhat: np.ndarray, xhat_prev: np.ndarray) -> np.ndarray:
+        """Solve ``xhat = u(xhat) - Fhat/k_c`` (see :meth:`loop_roots`), root nearest ``xhat_prev``."""
+        d = self.design
+        p, c = d.plant, d.controller
+        K = p.k_c + c.k_x + 0.5 * self.Ts * c.k_I
+        rhs = K * d.motion.v_star * t + self.F_mean - c.k_I * (self.q + 0.5 * self.Ts * self.e_prev) - Fhat
+        return nearest_roots(np.ascontiguousarray(rhs, dtype=float),
+                             np.ascontiguousarray(xhat_prev, dtype=float), K, p.F_f2, p.a)
+
 
 class SampledController(Controller):
     """An estimator and a law, sampled at ``Ts`` with zero-order hold."""
@@ -275,6 +385,8 @@ class SampledController(Controller):
         self.nonunique = np.zeros(self.n_paths, dtype=np.int64)
         self.samples = 0
         self._check_loop = estimator.uses_control and hasattr(law, "loop_roots")
+        if getattr(estimator, "rule", None) == "solve" and not hasattr(law, "solve_loop"):
+            raise TypeError(f"{type(law).__name__} has no solve_loop: use the estimator rule 'zoh'")
 
     def start(self, x0):
         xhat0 = x0 + self.design.initial.dxhat0
@@ -284,9 +396,14 @@ class SampledController(Controller):
         return u0
 
     def sample(self, y):
-        xhat = self.est.update(y, self._u)
-        if self._check_loop:
-            roots = self.law.loop_roots(y.t, self.est.Fhat)
+        if self._check_loop and self.est.rule == "solve":
+            Fhat = self.est.filter(y)
+            roots = self.law.loop_roots(y.t, Fhat)
+            xhat = self.law.solve_loop(y.t, Fhat, self._xhat)
+        else:
+            xhat = self.est.update(y, self._u)
+            roots = self.law.loop_roots(y.t, self.est.Fhat) if self._check_loop else None
+        if roots is not None:
             np.maximum(self.roots_max, roots, out=self.roots_max)
             self.nonunique += roots > 1
         u = self.law.control(y.k, y.t, xhat)
@@ -325,10 +442,10 @@ class OpenLoop(Controller):
 ControllerFactory = Callable[..., Controller]
 
 
-def _paired(est_cls: type[Estimator], law_cls: type[Law]) -> ControllerFactory:
+def _paired(est_cls: type[Estimator], law_cls: type[Law], **est_kw) -> ControllerFactory:
     def make(design: Design, *, Ts: float, n_paths: int) -> Controller:
         return SampledController(
-            design, est_cls(design, Ts=Ts, n_paths=n_paths), law_cls(design, Ts=Ts, n_paths=n_paths)
+            design, est_cls(design, Ts=Ts, n_paths=n_paths, **est_kw), law_cls(design, Ts=Ts, n_paths=n_paths)
         )
 
     make.__doc__ = f"{est_cls.__name__} + {law_cls.__name__}, sampled with zero-order hold."
@@ -338,7 +455,8 @@ def _paired(est_cls: type[Estimator], law_cls: type[Law]) -> ControllerFactory:
 #: Controller factories by name: ``factory(design, *, Ts, n_paths) -> Controller``.
 CONTROLLERS: dict[str, ControllerFactory] = {
     "open-loop": OpenLoop,
-    "paper": _paired(PaperEstimator, PaperLaw),
+    "paper": _paired(PaperEstimator, PaperLaw, rule="solve"),
+    "paper-zoh": _paired(PaperEstimator, PaperLaw, rule="zoh"),
     "analysis": _paired(AnalysisEstimator, PaperLaw),
     "ideal": _paired(IdealEstimator, PaperLaw),
 }

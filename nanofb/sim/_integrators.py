@@ -67,10 +67,17 @@ class StepControl:
     A step of length ``h`` is split in two (Brownian bridge) while the
     prediction of the step from its Brownian increment alone violates a
     criterion and fewer than ``max_level`` splits have been made below the base
-    step. Criteria: displacement ``|dx| <= tol_x a`` (lattice force resolved,
-    when ``F_f2 > 0``); velocity change away from the friction linearization
-    point ``<= tol_v (|v_ref| + v_floor)``; for the ``paper`` law the predicted
-    velocity stays positive.
+    step. Criteria: velocity change away from the friction linearization
+    point ``<= tol_v (|v_ref| + v_floor) + n_sigma |q_v| sqrt(h)`` (``q_v``: the
+    coefficient of ``dW`` in the velocity update, so changes within the noise
+    width are accepted); displacement ``|dx| <= tol_x a + n_sigma |q_x| sqrt(h)``
+    (lattice force resolved) when ``F_f2 sqrt(h) > lat_noise sqrt(D_xi)``, i.e.
+    when the lattice impulse of the step is not negligible against the noise
+    impulse; a stiff step whose noise spreads the velocity beyond the linear
+    range of friction (see ``noise_lin``); for the ``paper`` law the predicted
+    velocity stays positive. With the noise of the paper these waivers keep
+    the cost bounded: the accuracy is then set by ``dt`` (measured in
+    ``docs/simulator.md``).
 
     Parameters
     ----------
@@ -90,18 +97,24 @@ class StepControl:
         The slaved-velocity linearization is used only when the velocity
         spread it implies, ``sqrt(D_xi/(2 m F'))``, is below
         ``noise_lin (|V| + v_floor)``.
+    n_sigma : float
+        Noise widths of the step accepted in the velocity and displacement tests.
+    lat_noise : float
+        Lattice resolution is waived when ``F_f2 sqrt(h) <= lat_noise sqrt(D_xi)``.
     v_max : float
         ``|v|`` [nm/s] beyond which a path is stopped as diverged.
     x_max : float
         ``|x - v* t|`` [nm] beyond which a path is stopped as diverged.
     """
 
-    tol_x: float = 0.1
-    tol_v: float = 0.2
+    tol_x: float = 0.01
+    tol_v: float = 0.02
     v_floor: float | None = None
     max_level: int = 20
     stiff: float = 5.0
     noise_lin: float = 0.5
+    n_sigma: float = 3.0
+    lat_noise: float = 0.1
     v_max: float = 1e11
     x_max: float = 1e9
 

@@ -266,5 +266,6 @@ class SimResult:
         axes[0].legend(loc="best", fontsize="small")
         axes[-1].set_xlabel("t [s]")
         a = self.ds.attrs
-        fig.suptitle(f"{a['design']}: {a['controller']}, {a['model']}, {a['friction']} ({self.n_ok} ok paths)")
+        fig.suptitle(f"{a['design']}: {a['controller']}, {a['model']}, {a['friction']} "
+                     f"({self.n_ok} ok paths)")
         return SimPlot(fig, np.asarray(axes), lines)

@@ -28,7 +28,8 @@ from ._ou2 import MU_MAX, ou2_coeffs, phi1_real
 # float parameter slots
 FP_KC, FP_M, FP_F0, FP_F1, FP_F2, FP_V1, FP_A, FP_DPHI, FP_SIG, FP_VS = range(10)
 FP_TOLX, FP_TOLV, FP_VFLOOR, FP_VMAX, FP_XMAX, FP_SIGETA, FP_DT, FP_STIFF, FP_NOISELIN = range(10, 19)
-N_FP = 19
+FP_NSIG, FP_LATNOISE = 19, 20
+N_FP = 21
 # failure codes
 OK, FAIL_VNONPOS, FAIL_NONFINITE, FAIL_DIVERGED, FAIL_NEWTON = 0, 1, 2, 3, 4
 TWO_PI = 2.0 * math.pi
@@ -39,6 +40,28 @@ def _lattice(x, fp):
     th = TWO_PI * x / fp[FP_A] + fp[FP_DPHI]
     F2 = fp[FP_F2]
     return F2 * math.sin(th), F2 * TWO_PI / fp[FP_A] * math.cos(th)
+
+
+@njit(cache=True)
+def _criteria(v, dx, dv, vref, qx, qv, h, fp):
+    """Step-size test on the prediction from ``dW`` alone; True means refine.
+
+    Velocity: the change away from the friction linearization point may not
+    exceed ``tol_v (|v_ref| + v_floor)`` plus ``n_sigma`` noise widths of the
+    velocity over the step (``|qv| sqrt(h)``), so that steps dominated by the
+    noise are not refined for resolving what the noise blurs anyway.
+    Lattice: ``|dx| <= tol_x a`` unless the lattice impulse over the step,
+    ``F_f2 sqrt(h)``, is below ``lat_noise`` times the noise impulse
+    ``sigma`` (in units of ``sqrt(h)``).
+    """
+    ns = fp[FP_NSIG] * math.sqrt(h)
+    if abs(v + dv - vref) > fp[FP_TOLV] * (abs(vref) + fp[FP_VFLOOR]) + ns * abs(qv):
+        return True
+    F2 = fp[FP_F2]
+    if F2 > 0.0 and F2 * math.sqrt(h) > fp[FP_LATNOISE] * fp[FP_SIG]:
+        if abs(dx) > fp[FP_TOLX] * fp[FP_A] + ns * abs(qx):
+            return True
+    return False
 
 
 @njit(cache=True)
@@ -82,12 +105,17 @@ def step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work):
     Fext = kc * (u_mid - x) - L
     Fv, cv, _ = fric(code, v, F0, F1, v1, vs)
     vref, Fr, cr = v, Fv, cv
+    noisy_stiff = False
     if h * cv / m > fp[FP_STIFF]:
         Vs = fric_inv(code, Fext, F0, F1, v1, vs)
         Fs, cs, _ = fric(code, Vs, F0, F1, v1, vs)
         lim = fp[FP_NOISELIN] * (abs(Vs) + vfl)
         if sig * sig / (2.0 * m * cs) <= lim * lim:
             vref, Fr, cr = Vs, Fs, cs
+        else:
+            # the noise spreads the velocity beyond where friction is linear
+            # before it relaxes: no linearization holds over this step
+            noisy_stiff = True
     f = Fext - Fr - cr * (v - vref)
     sm = sig / m
     frozen = False
@@ -102,9 +130,7 @@ def step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work):
         dxm, dvm, qx, qv, rxx, rxv, rvv, ok = _lin_step(h, kc, cr, m, v, f / m, sm, work)
     dx = dxm + qx * dW
     dv = dvm + qv * dW
-    refine = abs(v + dv - vref) > fp[FP_TOLV] * (abs(vref) + vfl)
-    if F2 > 0.0 and abs(dx) > fp[FP_TOLX] * a:
-        refine = True
+    refine = noisy_stiff or _criteria(v, dx, dv, vref, qx, qv, h, fp)
     if code == PAPER and v + dv <= 0.0:
         refine = True
     return dx, dv, rxx, rxv, rvv, refine, OK, frozen
@@ -119,9 +145,7 @@ def step_inertial_euler(x, v, t, h, dW, u_mid, code, fp, work):
     Fv, _, _ = fric(code, v, fp[FP_F0], fp[FP_F1], fp[FP_V1], fp[FP_VS])
     dx = h * v
     dv = h * (Fext - Fv) / m + fp[FP_SIG] / m * dW
-    refine = abs(dv) > fp[FP_TOLV] * (abs(v) + fp[FP_VFLOOR])
-    if fp[FP_F2] > 0.0 and abs(dx) > fp[FP_TOLX] * fp[FP_A]:
-        refine = True
+    refine = _criteria(v, dx, dv, v, 0.0, fp[FP_SIG] / m, h, fp)
     if code == PAPER and v + dv <= 0.0:
         refine = True
     return dx, dv, 0.0, 0.0, 0.0, refine, OK, False
@@ -154,9 +178,9 @@ def step_inertial_implicit(x, v, t, h, dW, u_mid, code, fp, work):
         return 0.0, 0.0, 0.0, 0.0, 0.0, False, FAIL_NEWTON, False
     dx = h * y
     dv = y - v
-    refine = abs(dv) > fp[FP_TOLV] * (abs(v) + vfl)
-    if fp[FP_F2] > 0.0 and abs(dx) > fp[FP_TOLX] * fp[FP_A]:
-        refine = True
+    _, cy, _ = fric(code, y, F0, F1, v1, vs)
+    qv = fp[FP_SIG] / (m + h * cy)
+    refine = _criteria(v, dx, dv, v, h * qv, qv, h, fp)
     return dx, dv, 0.0, 0.0, 0.0, refine, OK, False
 
 
@@ -194,9 +218,8 @@ def step_overdamped_exp(x, v, t, h, dW, u_mid, code, fp, work):
     dx = h * p1 * (Vs + S) + sc * p1 * dW
     r = math.sqrt(h * max(phi1_real(2.0 * z) - p1 * p1, 0.0)) * sc
     Keff = kc if frozen else K
-    refine = abs(Keff * dx / cs) > fp[FP_TOLV] * (abs(Vs) + fp[FP_VFLOOR])
-    if F2 > 0.0 and abs(dx) > fp[FP_TOLX] * a:
-        refine = True
+    # the slaved velocity changes by -K dx / c over the step
+    refine = _criteria(Vs, dx, -Keff * dx / cs, Vs, sc * p1, Keff * sc * p1 / cs, h, fp)
     return dx, 0.0, r, 0.0, 0.0, refine, OK, frozen
 
 
@@ -204,8 +227,7 @@ def step_overdamped_exp(x, v, t, h, dW, u_mid, code, fp, work):
 def step_overdamped_euler(x, v, t, h, dW, u_mid, code, fp, work):
     """Euler-Maruyama step of the overdamped model."""
     Vs, cs, K, S = _od_drift(x, u_mid, code, fp)
-    dx = h * (Vs + S) + fp[FP_SIG] / cs * dW
-    refine = abs(K * dx / cs) > fp[FP_TOLV] * (abs(Vs) + fp[FP_VFLOOR])
-    if fp[FP_F2] > 0.0 and abs(dx) > fp[FP_TOLX] * fp[FP_A]:
-        refine = True
+    qx = fp[FP_SIG] / cs
+    dx = h * (Vs + S) + qx * dW
+    refine = _criteria(Vs, dx, -K * dx / cs, Vs, qx, K * qx / cs, h, fp)
     return dx, 0.0, 0.0, 0.0, 0.0, refine, OK, False

@@ -18,12 +18,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 import sympy as sp
 from numpy.typing import ArrayLike
 
+from ._cache import disk_cached
 from ._error_system import error_system
 from ._numeric import numeric_function
 
@@ -70,7 +70,7 @@ class StationaryCovariance:
         return numeric_function(self.P)(values)
 
 
-@lru_cache(maxsize=4)
+@disk_cached
 def stationary_covariance(model: str = "full", *, uncertain: bool = False) -> StationaryCovariance:
     """Solve the Lyapunov equation symbolically for a block of the error system.
 

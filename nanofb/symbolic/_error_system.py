@@ -27,12 +27,13 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from functools import cached_property, lru_cache
+from functools import cached_property
 
 import numpy as np
 import sympy as sp
 from numpy.typing import ArrayLike
 
+from ._cache import disk_cached
 from ._numeric import numeric_function
 from ._routh import RouthArray, hurwitz_conditions, routh_array
 from ._symbols import SYMBOLS, s, x_star
@@ -152,12 +153,12 @@ class ErrorSystem:
     @cached_property
     def routh(self) -> RouthArray:
         """Routh array of the cubic."""
-        return routh_array(self.cubic)
+        return _routh_of(self.cubic)
 
     @cached_property
     def hurwitz(self) -> tuple[sp.Expr, ...]:
         """``(a2, (a1 a2 - a0)/a2, a0)``: all > 0 iff the cubic is Hurwitz."""
-        return hurwitz_conditions(self.cubic)
+        return _hurwitz_of(self.cubic)
 
     # ------------------------------------------------------------- numeric
     def A_numeric(self, values: Mapping[str, ArrayLike]) -> np.ndarray:
@@ -181,7 +182,7 @@ class ErrorSystem:
         return numeric_function(list(self.hurwitz))(values)
 
 
-@lru_cache(maxsize=2)
+@disk_cached
 def error_system(uncertain: bool = False) -> ErrorSystem:
     """Derive the linearized closed-loop error system (cached).
 
@@ -213,11 +214,22 @@ def error_system(uncertain: bool = False) -> ErrorSystem:
     w0 = f.subs(at0).applyfunc(
         lambda e: _tidy(sp.expand_log(_phase_subs(e, uncertain).subs(KAPPA, kappa), force=True))
     )
-    cubic = _cubic(A)
-    cubic_kappa = _cubic(A_kappa)
-    charpoly = A.charpoly(s)  # Berkowitz: division free
-    charpoly = sp.Poly(charpoly.as_expr(), s)
+    charpoly = sp.Poly(A.charpoly(s).as_expr(), s)  # Berkowitz: division free
+    cubic = _cubic(charpoly)
+    cubic_kappa = _cubic(sp.Poly(A_kappa.charpoly(s).as_expr(), s))
     return ErrorSystem(uncertain, STATES, A, w0, G, charpoly, cubic, cubic_kappa)
+
+
+@disk_cached
+def _hurwitz_of(cubic: tuple) -> tuple[sp.Expr, ...]:
+    """:func:`hurwitz_conditions` of a derived cubic (cached by content)."""
+    return hurwitz_conditions(cubic)
+
+
+@disk_cached
+def _routh_of(cubic: tuple) -> RouthArray:
+    """:func:`routh_array` of a derived cubic (cached by content)."""
+    return routh_array(cubic)
 
 
 def _tidy(expr: sp.Expr) -> sp.Expr:
@@ -228,8 +240,8 @@ def _tidy(expr: sp.Expr) -> sp.Expr:
     return sp.collect(sp.factor_terms(num), trig) / sp.factor(den)
 
 
-def _cubic(A: sp.Matrix) -> tuple:
-    charpoly = sp.Poly(A.charpoly(s).as_expr(), s)
+def _cubic(charpoly: sp.Poly) -> tuple:
+    """``charpoly / (s + gamma_ft)``, each coefficient tidied (must divide exactly)."""
     quotient, remainder = sp.div(charpoly, sp.Poly(s + SYMBOLS["gamma_ft"], s))
     if not remainder.is_zero:
         raise ArithmeticError("characteristic polynomial lacks the factor (s + gamma_ft)")

@@ -10,10 +10,9 @@ estimate is exact only where ``H = 1``. The appendix's model
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import sympy as sp
 
+from ._cache import disk_cached
 from ._robust import max_abs_over_phase
 from ._symbols import SYMBOLS, s, x_star
 
@@ -43,7 +42,7 @@ class exprel(sp.Function):  # noqa: N801  (the scipy.special name)
         return self.args[0].is_real
 
 
-@lru_cache(maxsize=1)
+@disk_cached
 def window_filter_response() -> sp.Expr:
     """Transfer function ``H(s)`` of the window filter, by integrating its kernel.
 
@@ -56,7 +55,7 @@ def window_filter_response() -> sp.Expr:
     return sp.simplify(H)
 
 
-@lru_cache(maxsize=1)
+@disk_cached
 def filter_dc_gain() -> sp.Expr:
     """``H(0) = (1 - exp(-gamma_ft T))/(gamma_ft T)``, as ``exprel(-gamma_ft T)``.
 
@@ -71,7 +70,7 @@ def filter_dc_gain() -> sp.Expr:
     return gain
 
 
-@lru_cache(maxsize=1)
+@disk_cached
 def estimator_noise() -> sp.Expr:
     """Standard deviation of ``xhat`` from the force measurement noise ``eta`` [nm].
 
@@ -90,7 +89,7 @@ def estimator_noise() -> sp.Expr:
     return sp.sqrt(S["D_eta"] * closed) / S["k_c"]
 
 
-@lru_cache(maxsize=1)
+@disk_cached
 def estimator_static_bias() -> sp.Expr:
     """Static estimation error ``xhat - x`` from the filter's DC gain [nm].
 
@@ -110,7 +109,7 @@ def estimator_static_bias() -> sp.Expr:
     return sp.Abs((1 - filter_dc_gain()) * h_mean)
 
 
-@lru_cache(maxsize=1)
+@disk_cached
 def estimator_lattice_error() -> sp.Expr:
     """Amplitude of ``xhat - x`` from the lattice component of ``u - x`` [nm].
 
@@ -131,7 +130,7 @@ def estimator_lattice_error() -> sp.Expr:
     return miss * S["F_f2"] / S["k_c"]
 
 
-@lru_cache(maxsize=1)
+@disk_cached
 def estimator_loop_slope() -> tuple[sp.Expr, sp.Expr]:
     """Well-posedness of ``xhat = u(xhat) - Fhat/k_c``.
 

@@ -25,10 +25,9 @@ the paper's three inequalities as expressions.
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import sympy as sp
 
+from ._cache import disk_cached
 from ._error_system import KAPPA, error_system
 from ._routh import hurwitz_conditions
 from ._symbols import SYMBOLS, UNCERTAINTY_KEYS
@@ -38,7 +37,7 @@ __all__ = ["first_order_stiffness", "first_order_delta_x", "paper_bounds", "max_
 _EPS = sp.Symbol("eps_order")
 
 
-@lru_cache(maxsize=4)
+@disk_cached
 def first_order_stiffness(*, keep_kappa: bool = True, keep_phase: bool = True) -> tuple[sp.Expr, dict]:
     """First-order expansion of ``m a1`` in the uncertainties, phase drift dropped.
 
@@ -88,7 +87,7 @@ def max_abs_over_phase(expr: sp.Expr, phase: sp.Symbol | None = None) -> sp.Expr
     return sp.Abs(alpha) + sp.sqrt(sp.factor(beta**2 + gamma**2))
 
 
-@lru_cache(maxsize=4)
+@disk_cached
 def first_order_delta_x(*, keep_kappa: bool = False, keep_phase: bool = False) -> sp.Expr:
     """``Delta_x``: first-order worst-case loss of ``m a1`` over theta and the box.
 
@@ -113,7 +112,7 @@ def first_order_delta_x(*, keep_kappa: bool = False, keep_phase: bool = False) -
     return sp.simplify(total)
 
 
-@lru_cache(maxsize=1)
+@disk_cached
 def paper_bounds() -> dict[str, sp.Expr]:
     """The paper's robustness inequalities, derived (steps 1-5 of the module notes).
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from io import BytesIO
 from typing import Any
 
-__all__ = ["new_figure", "render_png", "legend_below", "tuning_figure"]
+__all__ = ["new_figure", "render_png", "canvas_png", "legend_below", "tuning_figure"]
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -17,10 +17,20 @@ def new_figure(width: float, height: float) -> Any:
     return Figure(figsize=(width, height))
 
 
-def render_png(fig: Any, *, dpi: int = 90) -> bytes:
-    """The figure as PNG bytes (tight bounding box)."""
+def render_png(fig: Any, *, dpi: int = 80, tight: bool = False) -> bytes:
+    """The figure as PNG bytes (``tight``: crop to the drawn artists, one more drawing pass)."""
     buf = BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight" if tight else None)
+    return buf.getvalue()
+
+
+def canvas_png(canvas: Any) -> bytes:
+    """PNG bytes of what an Agg canvas holds now (no redraw)."""
+    import numpy as np
+    from matplotlib.image import imsave
+
+    buf = BytesIO()
+    imsave(buf, np.asarray(canvas.buffer_rgba()), format="png")
     return buf.getvalue()
 
 

@@ -64,8 +64,10 @@ def check_table_html(result: Any, *, title: str | None = None) -> str:
                  "yes" if c.gain_dependent else "no (plant)", c.source)
         row = "".join(f'<td style="{cell}">{html.escape(str(v))}</td>' for v in cells)
         title_attr = html.escape(c.description, quote=True)
-        parts.append(f'<tr class="{"pass" if c.passed else "fail"}" data-condition="{html.escape(c.name, quote=True)}"'
-                     f' title="{title_attr}" style="background:{color}">{row}</tr>')
+        cls = "pass" if c.passed else "fail"
+        name_attr = html.escape(c.name, quote=True)
+        parts.append(f'<tr class="{cls}" data-condition="{name_attr}" title="{title_attr}" '
+                     f'style="background:{color}">{row}</tr>')
     parts += ["</tbody>", "</table>",
               f'<div style="font-size:11px;color:#555">margin {result.margin:g} for "&lt;&lt;" conditions; '
               f"hover a row for what it guards</div>", "</div>"]

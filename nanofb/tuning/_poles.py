@@ -65,7 +65,8 @@ class PoleMap:
         """Poles in the complex plane on symmetric-log axes; returns a :class:`~nanofb.plot.PlotHandle`.
 
         Layers: ``"nominal"``, ``"frozen"`` (loci over the phase), ``"axis"``
-        (the imaginary axis, the stability boundary).
+        (the imaginary axis, the stability boundary). Ticks every few decades
+        with plain labels (drawing is fast enough for a slider callback).
         """
         from ..plot import PlotHandle
 
@@ -76,10 +77,11 @@ class PoleMap:
         else:
             fig = ax.figure
         h = PlotHandle(fig, ax)
-        pts = [self.nominal] if self.frozen is None else [self.nominal, self.frozen.ravel()]
-        allp = np.concatenate(pts)
+        allp = self.nominal if self.frozen is None else np.concatenate([self.nominal, self.frozen.ravel()])
         mags = np.abs(allp[np.abs(allp) > 0])
-        lin = float(10 ** math.floor(math.log10(mags.min()))) if mags.size else 1.0
+        lo = math.floor(math.log10(mags.min())) if mags.size else 0
+        hi = math.ceil(math.log10(mags.max())) + 1 if mags.size else 1
+        lin = 10.0**lo
         if self.frozen is not None:
             fr = self.frozen
             h.add("frozen", ax.plot(fr.real.ravel(), fr.imag.ravel(), ".", ms=3, color="tab:orange",
@@ -91,9 +93,16 @@ class PoleMap:
         ax.axhline(0.0, color="0.8", lw=0.8)
         ax.set_xscale("symlog", linthresh=lin)
         ax.set_yscale("symlog", linthresh=lin)
-        span = float(np.abs(allp).max()) * 3.0 if allp.size else 1.0
-        ax.set_xlim(-span, max(lin, 3.0 * max(float(allp.real.max()), 0.0)))
-        ax.set_ylim(-span, span)
+        step = max(1, math.ceil((hi - lo) / 4))
+        decades = [10.0**k for k in range(lo, hi + 1, step)]
+        ticks = [-d for d in reversed(decades)] + [0.0] + decades
+        labels = [f"{'-' if t < 0 else ''}1e{round(math.log10(abs(t)))}" if t else "0" for t in ticks]
+        ax.set_xticks(ticks, labels, fontsize=7)
+        ax.set_yticks(ticks, labels, fontsize=7)
+        ax.minorticks_off()
+        right = max(float(allp.real.max()), 0.0)
+        ax.set_xlim(-(10.0**hi), max(lin, 3.0 * right))
+        ax.set_ylim(-(10.0**hi), 10.0**hi)
         ax.set_xlabel("Re s [1/s] (symlog)")
         ax.set_ylabel("Im s [1/s] (symlog)")
         slow = self.slowest

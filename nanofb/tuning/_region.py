@@ -22,7 +22,7 @@ import numpy as np
 
 from .._params import Design
 
-__all__ = ["RegionGrid", "RegionCache", "RegionPanel", "region_panel", "region_symbols"]
+__all__ = ["RegionGrid", "RegionCache", "RegionPanel", "region_panel", "region_key", "region_symbols"]
 
 _AXES = ("k_x", "k_I", "T", "gamma_ft")
 
@@ -89,7 +89,8 @@ def region_symbols() -> frozenset[str]:
     return frozenset(names - {"theta", "theta_p"})
 
 
-def _key(design: Design, grid: RegionGrid) -> tuple:
+def region_key(design: Design, grid: RegionGrid) -> tuple:
+    """Cache key of the region of ``design`` on ``grid`` (see the module notes)."""
     values = design.values()
     used = sorted(region_symbols() - {grid.x, grid.y})
     unc = design.uncertainty
@@ -97,7 +98,7 @@ def _key(design: Design, grid: RegionGrid) -> tuple:
 
 
 class RegionCache:
-    """Least-recently-used store of regions by :func:`_key` (``maxsize`` entries).
+    """Least-recently-used store of regions by :func:`region_key` (``maxsize`` entries).
 
     Attributes
     ----------
@@ -117,10 +118,10 @@ class RegionCache:
         return len(self._store)
 
     def region(self, design: Design, grid: RegionGrid) -> Any:
-        """The :class:`~nanofb.analysis.RegionResult` of ``design`` on ``grid`` (its design point is ``design``'s)."""
+        """The :class:`~nanofb.analysis.RegionResult` of ``design`` on ``grid``, marking its point."""
         from ..analysis import stability_region
 
-        key = _key(design, grid)
+        key = region_key(design, grid)
         if key in self._store:
             self.hits += 1
             self._store.move_to_end(key)

@@ -180,10 +180,12 @@ def tuning_state(
             known = {f.name for f in fields(Uncertainty)}
             unknown = sorted(set(uncertainty) - known)
             if unknown:
-                raise DesignError(f"uncertainty.{unknown[0]}", f"unknown key (accepted: {', '.join(sorted(known))})")
+                raise DesignError(f"uncertainty.{unknown[0]}",
+                                  f"unknown key (accepted: {', '.join(sorted(known))})")
             unc = Uncertainty(**{k: float(v) for k, v in uncertainty.items()})
         else:
-            raise TypeError(f"uncertainty must be an Uncertainty, a mapping, None or KEEP, got {uncertainty!r}")
+            raise TypeError(f"uncertainty must be an Uncertainty, a mapping, None or KEEP, "
+                            f"got {uncertainty!r}")
         design = replace(design, uncertainty=unc)
     changed = design != base
     design_name = name if name is not None else (f"{base.name}-tuned" if changed else base.name)

@@ -1,0 +1,361 @@
+"""On-disk cache of the derived symbolic expressions.
+
+Deriving the error system, the Lyapunov covariances and the condition
+expressions takes sympy several seconds; every ``nanofb`` process used to pay
+that on start. A function decorated with :func:`disk_cached` is still the
+derivation: on a miss it runs, and its result (sympy expressions, matrices,
+polynomials and the frozen dataclasses holding them) is stored; on a hit the
+stored expressions are read back. Numeric code lambdifies the expressions it
+gets either way, so a cache hit changes no number.
+
+Where and when
+--------------
+* Directory: ``$NANOFB_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/nanofb``,
+  else ``~/.cache/nanofb``; entries live in its ``symbolic/`` folder, one file
+  per function and argument set.
+* ``NANOFB_NO_CACHE`` set to anything but ``""``, ``0``, ``false``, ``no``,
+  ``off`` disables reading and writing (the in-process memo stays).
+* Every entry records the :func:`source_fingerprint` -- a SHA-256 of the
+  source files of ``nanofb/symbolic`` and ``nanofb/check``, the sympy, mpmath
+  and Python versions and the cache format -- and a SHA-256 of its payload. An
+  entry whose fingerprint differs (stale) or whose payload does not check or
+  load (corrupt) is ignored, derived again and overwritten.
+* Writes go to a temporary file in the same folder, then ``os.replace``:
+  readers see the old entry or the new one, never a partial one. A cache that
+  cannot be written (read-only home) only costs the derivation.
+
+Exactness
+---------
+Plain pickling of sympy objects re-evaluates every ``Add``, ``Mul``, ``Pow``
+and function on load, which can rewrite unevaluated forms such as
+``2*(x + y)`` and costs most of the time saved. Here compound expressions are
+rebuilt with ``evaluate=False`` from their stored arguments, so the loaded
+tree is the derived tree. Before an entry is written it is loaded back and
+compared by :func:`canonical_form` (``srepr`` of every expression); an entry
+that does not round-trip exactly is not stored.
+
+The entries are pickles; only classes from ``sympy``, ``nanofb`` and a few
+builtins may be loaded from them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import inspect
+import io
+import json
+import logging
+import os
+import pickle
+import sys
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TypeVar
+
+import sympy as sp
+from sympy.core.operations import AssocOp
+
+__all__ = [
+    "disk_cached",
+    "cache_dir",
+    "cache_enabled",
+    "clear_cache",
+    "cache_stats",
+    "source_fingerprint",
+    "canonical_form",
+    "CACHE_FORMAT",
+]
+
+_log = logging.getLogger("nanofb.cache")
+
+#: Version of the entry layout and of the pickling rules below.
+CACHE_FORMAT = 1
+_MAGIC = b"nanofb-symbolic-cache\n"
+_SUBDIR = "symbolic"
+_OFF = {"", "0", "false", "no", "off"}
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+#: Counters of this process (see :func:`cache_stats`).
+_STATS = dict.fromkeys(("hits", "misses", "stale", "corrupt", "writes", "write_errors", "not_exact"), 0)
+_REGISTRY: list[Any] = []
+
+
+# ------------------------------------------------------------------ settings
+def cache_enabled() -> bool:
+    """Whether the on-disk cache is used (``NANOFB_NO_CACHE`` unset or false)."""
+    return os.environ.get("NANOFB_NO_CACHE", "").strip().lower() in _OFF
+
+
+def cache_dir() -> Path:
+    """Root folder of the cache (``$NANOFB_CACHE_DIR``, ``$XDG_CACHE_HOME/nanofb``, ``~/.cache/nanofb``)."""
+    explicit = os.environ.get("NANOFB_CACHE_DIR")
+    if explicit:
+        return Path(explicit).expanduser()
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = Path(xdg).expanduser() if xdg else Path.home() / ".cache"
+    return base / "nanofb"
+
+
+def _source_roots() -> tuple[Path, ...]:
+    here = Path(__file__).resolve().parent
+    return (here, here.parent / "check")
+
+
+def fingerprint_of(roots: tuple[Path, ...], *, versions: str) -> str:
+    """SHA-256 over every ``*.py`` file below ``roots`` (relative path and bytes) and ``versions``."""
+    h = hashlib.sha256()
+    h.update(versions.encode())
+    for root in roots:
+        for path in sorted(root.rglob("*.py")):
+            h.update(b"\0" + f"{root.name}/{path.relative_to(root).as_posix()}".encode() + b"\0")
+            h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def _versions() -> str:
+    import mpmath
+
+    py = f"{sys.version_info.major}.{sys.version_info.minor}"
+    return f"format={CACHE_FORMAT};sympy={sp.__version__};mpmath={mpmath.__version__};python={py}"
+
+
+@functools.lru_cache(maxsize=1)
+def source_fingerprint() -> str:
+    """Key of every entry: sources of ``nanofb/symbolic`` and ``nanofb/check`` plus versions."""
+    return fingerprint_of(_source_roots(), versions=_versions())
+
+
+def cache_stats() -> dict[str, int]:
+    """Counters of this process: hits, misses, stale, corrupt, writes, write_errors, not_exact."""
+    return dict(_STATS)
+
+
+def clear_cache(*, memory: bool = True, disk: bool = True) -> int:
+    """Forget the derived expressions: the in-process memos and/or the entries on disk.
+
+    Parameters
+    ----------
+    memory : bool, optional
+        Empty the memo of every :func:`disk_cached` function of this process.
+    disk : bool, optional
+        Delete the entry files (and left-over temporary files) of :func:`cache_dir`.
+
+    Returns
+    -------
+    int
+        Number of files removed.
+    """
+    if memory:
+        for wrapper in _REGISTRY:
+            wrapper.cache_clear()
+    folder = cache_dir() / _SUBDIR
+    removed = 0
+    if disk and folder.is_dir():
+        for path in folder.iterdir():
+            if path.suffix == ".pkl" or path.name.startswith(".tmp-"):
+                path.unlink(missing_ok=True)
+                removed += 1
+    return removed
+
+
+# ------------------------------------------------------------ canonical form
+def canonical_form(obj: Any) -> str:
+    """Exact text of a derivation result: ``srepr`` of every expression, recursively.
+
+    Two results with the same canonical form hold identical expression trees
+    (same classes, same argument order, same assumptions on the symbols).
+    """
+    return json.dumps(_canon(obj), separators=(",", ":"))
+
+
+def _canon(x: Any) -> Any:
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return [type(x).__qualname__, {f.name: _canon(getattr(x, f.name)) for f in dataclasses.fields(x)}]
+    if isinstance(x, sp.Poly):
+        return ["Poly", sp.srepr(x.as_expr()), [sp.srepr(g) for g in x.gens], str(x.domain)]
+    if isinstance(x, sp.MatrixBase):
+        return [type(x).__name__, list(x.shape), [sp.srepr(e) for e in x]]
+    if isinstance(x, sp.Basic):
+        return sp.srepr(x)
+    if isinstance(x, tuple | list):
+        return [type(x).__name__, [_canon(e) for e in x]]
+    if isinstance(x, dict):
+        return ["dict", [[_canon(k), _canon(v)] for k, v in x.items()]]
+    if x is None or isinstance(x, bool | int | float | str):
+        return repr(x)
+    raise TypeError(f"cannot put a {type(x).__name__} in the symbolic cache")
+
+
+# ------------------------------------------------------------------- pickling
+def _rebuild(cls: type, args: tuple) -> sp.Basic:
+    """Compound expression from its stored arguments, not re-evaluated."""
+    return cls(*args, evaluate=False)
+
+
+def _rebuild_poly(expr: sp.Expr, gens: tuple) -> sp.Poly:
+    """``Poly(expr, *gens)``: how the derivations build their polynomials."""
+    return sp.Poly(expr, *gens)
+
+
+def _rebuild_matrix(cls: type, rows: int, cols: int, entries: list) -> sp.MatrixBase:
+    return cls(rows, cols, entries)
+
+
+class _Pickler(pickle.Pickler):
+    def reducer_override(self, obj: Any) -> Any:
+        if isinstance(obj, sp.Poly):
+            return _rebuild_poly, (obj.as_expr(), obj.gens)
+        if isinstance(obj, sp.MatrixBase):
+            return _rebuild_matrix, (type(obj), obj.rows, obj.cols, list(obj))
+        if isinstance(obj, sp.Basic) and obj.args and isinstance(obj, AssocOp | sp.Pow | sp.Function):
+            return _rebuild, (type(obj), obj.args)
+        return NotImplemented
+
+
+_BUILTINS = {"tuple", "list", "dict", "set", "frozenset", "bool", "int", "float", "complex", "str", "object"}
+
+
+class _Unpickler(pickle.Unpickler):
+    def find_class(self, module: str, name: str) -> Any:
+        top = module.split(".", 1)[0]
+        if top in ("sympy", "nanofb", "mpmath") or (module in ("builtins", "copyreg") and (
+                name in _BUILTINS or name.startswith("_reconstructor") or name == "__newobj__")):
+            return super().find_class(module, name)
+        raise pickle.UnpicklingError(f"class {module}.{name} is not allowed in the symbolic cache")
+
+
+def _dumps(obj: Any) -> bytes:
+    buf = io.BytesIO()
+    _Pickler(buf, protocol=pickle.HIGHEST_PROTOCOL).dump(obj)
+    return buf.getvalue()
+
+
+def _loads(data: bytes) -> Any:
+    return _Unpickler(io.BytesIO(data)).load()
+
+
+# ---------------------------------------------------------------- entries
+def _entry_path(name: str, key_hash: str) -> Path:
+    return cache_dir() / _SUBDIR / f"{name}-{key_hash[:20]}.pkl"
+
+
+_COUNTER = {"hit": "hits", "miss": "misses", "stale": "stale", "corrupt": "corrupt"}
+_LOAD_ERRORS = (pickle.UnpicklingError, EOFError, AttributeError, ImportError, IndexError, KeyError,
+                TypeError, ValueError, RecursionError, UnicodeDecodeError)
+
+
+def _read(path: Path, name: str, key_hash: str) -> tuple[str, Any]:
+    """``("hit", value)``, ``("miss" | "stale" | "corrupt", None)``."""
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        return "miss", None
+    except OSError as exc:
+        _log.debug("cannot read %s (%s): deriving", path, exc)
+        return "miss", None
+    if not raw.startswith(_MAGIC):
+        return "corrupt", None
+    head_end = raw.find(b"\n", len(_MAGIC))
+    try:
+        header = json.loads(raw[len(_MAGIC):head_end]) if head_end > 0 else None
+    except ValueError:
+        header = None
+    if not isinstance(header, dict) or header.get("entry") != name or header.get("key") != key_hash:
+        return "corrupt", None
+    payload = raw[head_end + 1:]
+    if header.get("fingerprint") != source_fingerprint():
+        return "stale", None
+    if header.get("sha256") != hashlib.sha256(payload).hexdigest():
+        return "corrupt", None
+    try:
+        return "hit", _loads(payload)
+    except _LOAD_ERRORS as exc:
+        _log.debug("cannot load %s (%s): deriving", path, exc)
+        return "corrupt", None
+
+
+def _write(path: Path, name: str, key_hash: str, value: Any) -> None:
+    try:
+        payload = _dumps(value)
+        exact = canonical_form(_loads(payload)) == canonical_form(value)
+    except (pickle.PicklingError, TypeError, AttributeError, RecursionError) as exc:
+        _log.debug("%s is not cacheable (%s)", name, exc)
+        exact = False
+    if not exact:
+        _STATS["not_exact"] += 1
+        _log.debug("%s does not round-trip exactly: not cached", name)
+        return
+    header = {"entry": name, "key": key_hash, "fingerprint": source_fingerprint(),
+              "sha256": hashlib.sha256(payload).hexdigest(), "sympy": sp.__version__}
+    data = _MAGIC + json.dumps(header).encode() + b"\n" + payload
+    tmp: str | None = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".part", dir=path.parent)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+        tmp = None
+        _STATS["writes"] += 1
+    except OSError as exc:
+        _STATS["write_errors"] += 1
+        _log.debug("cannot write %s (%s): not cached", path, exc)
+    finally:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+
+
+def _arg_text(x: Any) -> str:
+    if isinstance(x, sp.Basic | sp.MatrixBase) or (isinstance(x, tuple | list | dict) and x):
+        return canonical_form(x)
+    return repr(x)
+
+
+# -------------------------------------------------------------- decorator
+def disk_cached(func: F) -> F:
+    """Memoize a derivation in the process and on disk (see module notes).
+
+    The arguments are bound to the signature with defaults applied, so
+    ``f("paper")`` and ``f(model="paper")`` are one entry; sympy arguments are
+    keyed by their :func:`canonical_form`. The wrapper has ``cache_clear()``
+    (in-process memo only), ``cache_path(*args, **kwargs)`` (the entry file)
+    and ``derive(*args, **kwargs)`` (run the derivation, no memo, no disk).
+    """
+    name = f"{func.__module__}.{func.__qualname__}"
+    signature = inspect.signature(func)
+    memo: dict[str, Any] = {}
+
+    def key_of(args: tuple, kwargs: dict) -> str:
+        bound = signature.bind(*args, **kwargs)
+        bound.apply_defaults()
+        text = ";".join(f"{k}={_arg_text(v)}" for k, v in bound.arguments.items())
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        key = key_of(args, kwargs)
+        if key in memo:
+            return memo[key]
+        if not cache_enabled():
+            value = memo[key] = func(*args, **kwargs)
+            return value
+        path = _entry_path(name, key)
+        status, value = _read(path, name, key)
+        _STATS[_COUNTER[status]] += 1
+        if status != "hit":
+            if status != "miss":
+                _log.debug("%s entry %s: deriving again", status, path)
+            value = func(*args, **kwargs)
+            _write(path, name, key, value)
+        memo[key] = value
+        return value
+
+    wrapper.cache_clear = memo.clear  # type: ignore[attr-defined]
+    wrapper.cache_path = lambda *a, **k: _entry_path(name, key_of(a, k))  # type: ignore[attr-defined]
+    wrapper.derive = func  # type: ignore[attr-defined]
+    _REGISTRY.append(wrapper)
+    return wrapper  # type: ignore[return-value]

@@ -1,0 +1,77 @@
+"""Figures of the tuner's panels that redraw only what changed.
+
+:class:`RegionView` redraws the whole region only when the region itself
+changes (a different cache key); when only the design point moves it restores
+the saved background and draws the marker on it (blitting), which takes a few
+milliseconds instead of a full draw of filled contours and a legend.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .._params import Design
+from ._figure import canvas_png, new_figure
+from ._region import RegionCache, RegionGrid, region_key
+
+__all__ = ["RegionView"]
+
+
+class RegionView:
+    """The region panel as a PNG, with the design point blitted onto a cached background.
+
+    Parameters
+    ----------
+    grid : RegionGrid
+    cache : RegionCache
+    size : (float, float), optional
+        Figure size [in].
+    dpi : int, optional
+
+    Attributes
+    ----------
+    region : RegionResult or None
+        The region last drawn (its design is the one last shown).
+    redraws, blits : int
+        Full draws and marker-only updates so far.
+    """
+
+    def __init__(self, grid: RegionGrid, cache: RegionCache, *, size: tuple[float, float] = (8.0, 4.4),
+                 dpi: int = 80):
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+        self.grid, self.cache = grid, cache
+        self.fig = new_figure(*size)
+        self.fig.set_dpi(dpi)
+        self.canvas = FigureCanvasAgg(self.fig)
+        self.region: Any = None
+        self.redraws = 0
+        self.blits = 0
+        self._key: tuple | None = None
+        self._background: Any = None
+        self._marker: Any = None
+        self._ax: Any = None
+
+    def update(self, design: Design) -> bytes:
+        """Show ``design``'s region and point; returns the PNG bytes."""
+        region = self.cache.region(design, self.grid)
+        key = (region_key(design, self.grid), design.name)
+        if key != self._key:
+            self.fig.clf()
+            ax = self.fig.add_subplot()
+            self.fig.subplots_adjust(left=0.1, right=0.6, bottom=0.13, top=0.92)
+            handle = region.plot(ax=ax)
+            (marker,) = handle.lines["design"]
+            marker.set_animated(True)
+            self.canvas.draw()
+            self._background = self.canvas.copy_from_bbox(self.fig.bbox)
+            self._key, self._marker, self._ax = key, marker, ax
+            self.redraws += 1
+        else:
+            x, y = region.design_point
+            self._marker.set_data([x], [y])
+            self.blits += 1
+        self.canvas.restore_region(self._background)
+        self._ax.draw_artist(self._marker)
+        self.region = region
+        return canvas_png(self.canvas)

@@ -1,0 +1,76 @@
+"""``nanofb region`` and ``nanofb design`` from the command line."""
+
+import json
+
+import pytest
+
+from nanofb import load_design
+from nanofb.check import check_design
+from nanofb.cli import main
+
+
+def test_region_writes_plot_and_json(tmp_path, capsys):
+    out = tmp_path / "region.png"
+    rc = main(["region", "preset:paper-uncertain", "--x", "k_x:0:1000:25", "--y", "k_I:1e-2:1e12:20", "--log",
+               "-o", str(out), "--json", "--mc-samples", "50", "--no-progress"])
+    assert rc == 0 and out.stat().st_size > 10_000
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["y"]["log"] and not doc["x"]["log"] and doc["x"]["unit"] == "N/m"
+    assert doc["robust_phase"] == "independent" and doc["monte_carlo"]["exact_stable_mc_unstable"] == 0
+    kinds = {c["kind"] for c in doc["curves"]}
+    assert {"nominal", "paper", "robust", "robust-locked"} <= kinds
+
+
+def test_region_text_output(capsys):
+    rc = main(["region", "preset:paper-feedback", "--x", "k_x:0:50:5", "--y", "gamma_ft:0:2:3",
+               "--no-progress"])
+    assert rc == 0
+    assert "nominal_stable_fraction" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("args,msg", [
+    (["--x", "k_x:0:50", "--y", "k_I:1:2:3"], "NAME:MIN:MAX:N"),
+    (["--x", "m:0:50:3", "--y", "k_I:1:2:3"], "unknown axis"),
+    (["--x", "k_x:5:1:3", "--y", "k_I:1:2:3"], "MIN < MAX"),
+    (["--x", "k_x:0:5:3", "--y", "k_x:1:2:3"], "must differ"),
+    (["--x", "k_x:0:5:3", "--y", "k_I:0:2:3", "--ylog"], "MIN > 0"),
+])
+def test_region_bad_axes_exit_2_with_one_line(args, msg, capsys):
+    rc = main(["region", "preset:paper-feedback", *args])
+    err = capsys.readouterr().err
+    assert rc == 2 and msg in err and len(err.strip().splitlines()) == 1
+
+
+def test_region_bad_design_file(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[plant]\nk_c = 1\n")
+    rc = main(["region", str(bad), "--x", "k_x:0:5:3", "--y", "k_I:1:2:3"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "bad.toml" in err and len(err.strip().splitlines()) == 1
+
+
+def test_design_writes_a_file_that_check_accepts(tmp_path, capsys):
+    out = tmp_path / "designed.toml"
+    rc = main(["design", "preset:paper-feedback", "-o", str(out), "--bounds", "k_x:0:3000",
+               "--bounds", "k_I:1e-3:1e10", "--json", "--no-progress"])
+    doc = json.loads(capsys.readouterr().out)
+    assert rc == 0 and doc["success"]
+    d = load_design(out)
+    c = check_design(d)
+    for cond in doc["conditions"]:
+        if cond["adjustable"]:
+            assert c[cond["name"]].passed
+    assert not c["weak_noise_velocity"].passed  # fixed by the plant, reported as such
+    assert any(x["name"] == "weak_noise_velocity" and x["need"] for x in doc["conditions"])
+
+
+def test_design_exit_1_when_conditions_conflict(tmp_path, capsys):
+    rc = main(["design", "preset:paper-feedback", "-o", str(tmp_path / "x.toml"),
+               "--vary", "k_x,k_I,T,gamma_ft", "--no-progress"])
+    out = capsys.readouterr().out
+    assert rc == 1 and "still fail" in out
+
+
+def test_design_bad_bounds_exit_2(tmp_path, capsys):
+    rc = main(["design", "preset:paper-feedback", "-o", str(tmp_path / "x.toml"), "--bounds", "k_x:1"])
+    assert rc == 2 and "NAME:MIN:MAX" in capsys.readouterr().err

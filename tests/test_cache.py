@@ -1,0 +1,321 @@
+"""On-disk cache of the derived expressions: identity, corruption, staleness, switches."""
+
+import hashlib
+import json
+import os
+import pickle
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import sympy as sp
+
+from nanofb.check import _conditions
+from nanofb.symbolic import (
+    SYMBOLS,
+    _cache,
+    error_system,
+    estimator_lattice_error,
+    estimator_loop_slope,
+    estimator_noise,
+    estimator_static_bias,
+    filter_dc_gain,
+    first_order_delta_x,
+    first_order_stiffness,
+    paper_bounds,
+    stationary_covariance,
+    window_filter_response,
+)
+from nanofb.symbolic._cache import canonical_form, disk_cached
+
+ROOT = Path(__file__).resolve().parents[1]
+D_xi, v_star, F_f1, k_c, k_x = (SYMBOLS[n] for n in ("D_xi", "v_star", "F_f1", "k_c", "k_x"))
+x, y = sp.symbols("x y", positive=True)
+CALLS = {"n": 0}
+
+
+@disk_cached
+def _toy(n: int = 2, *, scale: int = 1) -> sp.Expr:
+    """A cheap derivation that counts its runs; keeps an unevaluated ``2*(x + y)``."""
+    CALLS["n"] += 1
+    return sp.Mul(2 * scale, x + y, evaluate=False) + sp.Integer(n) * y
+
+
+@disk_cached
+def _not_cacheable() -> set:
+    CALLS["n"] += 1
+    return {1, 2}
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    """An empty cache folder, the cache on, every in-process memo empty (before and after)."""
+    monkeypatch.setenv("NANOFB_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.delenv("NANOFB_NO_CACHE", raising=False)
+    _cache.clear_cache()
+    CALLS["n"] = 0
+    yield tmp_path / "cache" / "symbolic"
+    _cache.clear_cache()
+
+
+def _forget():
+    """Empty the in-process memos, keep the disk: the next call must read (or derive)."""
+    _cache.clear_cache(disk=False)
+
+
+def _delta(before, key):
+    return _cache.cache_stats()[key] - before[key]
+
+
+def _split(path: Path) -> tuple[dict, bytes]:
+    raw = path.read_bytes()
+    assert raw.startswith(_cache._MAGIC)
+    head, payload = raw[len(_cache._MAGIC):].split(b"\n", 1)
+    return json.loads(head), payload
+
+
+def _join(path: Path, header: dict, payload: bytes, *, fix_sha: bool = True) -> None:
+    if fix_sha:
+        header = {**header, "sha256": hashlib.sha256(payload).hexdigest()}
+    path.write_bytes(_cache._MAGIC + json.dumps(header).encode() + b"\n" + payload)
+
+
+# every derivation the cache holds, with the arguments nanofb uses
+DERIVATIONS = {
+    "error_system(False)": lambda: error_system(False),
+    "error_system(True)": lambda: error_system(True),
+    "hurwitz(False)": lambda: error_system(False).hurwitz,
+    "hurwitz(True)": lambda: error_system(True).hurwitz,
+    "routh(False)": lambda: error_system(False).routh,
+    "cov paper": lambda: stationary_covariance("paper"),
+    "cov full": lambda: stationary_covariance("full"),
+    "window_filter_response": window_filter_response,
+    "filter_dc_gain": filter_dc_gain,
+    "estimator_noise": estimator_noise,
+    "estimator_static_bias": estimator_static_bias,
+    "estimator_lattice_error": estimator_lattice_error,
+    "estimator_loop_slope": estimator_loop_slope,
+    "first_order_stiffness()": lambda: first_order_stiffness(),
+    "first_order_stiffness(paper)": lambda: first_order_stiffness(keep_kappa=False, keep_phase=False),
+    "first_order_delta_x()": lambda: first_order_delta_x(),
+    "paper_bounds": paper_bounds,
+    "check: uncertain exprs": _conditions._uncertain_exprs,
+    "check: condition sides": _conditions._spec_exprs,
+}
+
+
+def test_cached_and_uncached_derivations_give_identical_expressions(cache):
+    before = _cache.cache_stats()
+    derived = {k: f() for k, f in DERIVATIONS.items()}  # empty cache: every entry derived, then written
+    assert _delta(before, "hits") == 0 and _delta(before, "not_exact") == 0
+    n_files = len(list(cache.glob("*.pkl")))
+    assert _delta(before, "writes") == n_files >= len(DERIVATIONS)
+    _forget()
+    mid = _cache.cache_stats()
+    loaded = {k: f() for k, f in DERIVATIONS.items()}  # now every one comes from disk
+    assert _delta(mid, "misses") == 0 and _delta(mid, "writes") == 0 and _delta(mid, "hits") > 0
+    for k in DERIVATIONS:
+        assert loaded[k] is not derived[k]
+        assert canonical_form(loaded[k]) == canonical_form(derived[k]), k
+        assert loaded[k] == derived[k], k
+
+
+def test_unevaluated_forms_survive_exactly(cache):
+    first = _toy()
+    _forget()
+    again = _toy()
+    assert CALLS["n"] == 1
+    assert sp.srepr(again) == sp.srepr(first)
+    # the stored tree keeps the unevaluated product; re-evaluating would distribute the 2
+    assert any(isinstance(a, sp.Mul) and (x + y) in a.args for a in again.args)
+
+
+def test_arguments_are_normalized_and_distinguished(cache):
+    assert _toy.cache_path() == _toy.cache_path(2) == _toy.cache_path(n=2, scale=1)
+    assert _toy.cache_path(3) != _toy.cache_path(2) != _toy.cache_path(scale=2)
+    assert stationary_covariance.cache_path("paper") == stationary_covariance.cache_path(model="paper",
+                                                                                         uncertain=False)
+    assert error_system.cache_path(True) != error_system.cache_path(False)
+    assert _toy(3) != _toy(2)
+    assert CALLS["n"] == 2
+
+
+CORRUPTIONS = {
+    "garbage": lambda p: p.write_bytes(b"\x00\x01 not a cache file"),
+    "empty": lambda p: p.write_bytes(b""),
+    "truncated": lambda p: p.write_bytes(p.read_bytes()[:-7]),
+    "flipped payload byte": lambda p: p.write_bytes(p.read_bytes()[:-3] + b"\xff" + p.read_bytes()[-2:]),
+    "bad header": lambda p: p.write_bytes(_cache._MAGIC + b"{not json\n" + _split(p)[1]),
+    "other entry": lambda p: _join(p, {**_split(p)[0], "entry": "someone.else"}, _split(p)[1]),
+    "checksummed garbage": lambda p: _join(p, _split(p)[0], b"\x80\x05garbage"),
+}
+
+
+@pytest.mark.parametrize("kind", list(CORRUPTIONS))
+def test_corrupt_entry_is_ignored_and_rebuilt(cache, kind):
+    good = _toy()
+    path = _toy.cache_path()
+    intact = path.read_bytes()
+    CORRUPTIONS[kind](path)
+    assert path.read_bytes() != intact
+    _forget()
+    before = _cache.cache_stats()
+    rebuilt = _toy()
+    assert CALLS["n"] == 2 and _delta(before, "corrupt") == 1 and _delta(before, "writes") == 1
+    assert sp.srepr(rebuilt) == sp.srepr(good)
+    # the rewritten entry loads again
+    _forget()
+    assert sp.srepr(_toy()) == sp.srepr(good) and CALLS["n"] == 2
+    assert not list(cache.glob(".tmp-*"))
+
+
+def test_corrupt_real_entry_rebuilds_the_same_expressions(cache):
+    derived = stationary_covariance("paper")
+    path = stationary_covariance.cache_path("paper")
+    CORRUPTIONS["flipped payload byte"](path)
+    _forget()
+    before = _cache.cache_stats()
+    rebuilt = stationary_covariance("paper")
+    assert _delta(before, "corrupt") == 1
+    assert canonical_form(rebuilt) == canonical_form(derived)
+    # and it is still the paper's V_x, typed in independently
+    assert sp.simplify(rebuilt.variance("dx") - D_xi * v_star / (2 * F_f1 * (k_c + k_x))) == 0
+
+
+def test_foreign_classes_are_never_loaded(cache, tmp_path):
+    _toy()
+    path = _toy.cache_path()
+    marker = tmp_path / "marker"
+    marker.write_text("still here")
+
+    class Evil:
+        def __reduce__(self):
+            return os.remove, (str(marker),)
+
+    _join(path, _split(path)[0], pickle.dumps(Evil()))  # valid checksum, hostile payload
+    _forget()
+    before = _cache.cache_stats()
+    _toy()
+    assert marker.exists() and _delta(before, "corrupt") == 1 and CALLS["n"] == 2
+
+
+def test_stale_key_triggers_rebuild(cache, monkeypatch):
+    _toy()
+    path = _toy.cache_path()
+    assert _split(path)[0]["fingerprint"] == _cache.source_fingerprint()
+    monkeypatch.setattr(_cache, "source_fingerprint", lambda: "0" * 64)  # sources or sympy changed
+    _forget()
+    before = _cache.cache_stats()
+    _toy()
+    assert CALLS["n"] == 2 and _delta(before, "stale") == 1 and _delta(before, "writes") == 1
+    assert _split(path)[0]["fingerprint"] == "0" * 64
+    _forget()
+    _toy()
+    assert CALLS["n"] == 2  # the rebuilt entry is current for the new key
+
+
+def test_fingerprint_follows_sources_and_versions(tmp_path):
+    roots = _cache._source_roots()
+    assert [r.name for r in roots] == ["symbolic", "check"]
+    versions = _cache._versions()
+    assert f"sympy={sp.__version__}" in versions
+    assert _cache.source_fingerprint() == _cache.fingerprint_of(roots, versions=versions)
+    copies = tuple(Path(shutil.copytree(r, tmp_path / r.name)) for r in roots)
+    base = _cache.fingerprint_of(copies, versions=versions)
+    assert base == _cache.source_fingerprint()
+    assert _cache.fingerprint_of(copies, versions=versions.replace("sympy=", "sympy=0")) != base
+    target = copies[1] / "_conditions.py"
+    target.write_text(target.read_text() + "\n# edited\n")
+    edited = _cache.fingerprint_of(copies, versions=versions)
+    assert edited != base
+    (copies[0] / "_new.py").write_text("")
+    assert _cache.fingerprint_of(copies, versions=versions) not in (base, edited)
+
+
+@pytest.mark.parametrize("value", ["1", "true", "YES"])
+def test_no_cache_switch_disables_the_disk(cache, monkeypatch, value):
+    monkeypatch.setenv("NANOFB_NO_CACHE", value)
+    assert not _cache.cache_enabled()
+    _toy()
+    _forget()
+    _toy()
+    assert CALLS["n"] == 2 and not cache.exists()
+
+
+@pytest.mark.parametrize("value", ["", "0", "false", "off"])
+def test_no_cache_switch_off_values_keep_the_cache(cache, monkeypatch, value):
+    monkeypatch.setenv("NANOFB_NO_CACHE", value)
+    assert _cache.cache_enabled()
+    _toy()
+    assert _toy.cache_path().is_file()
+
+
+def test_cache_dir_resolution(monkeypatch, tmp_path):
+    monkeypatch.setenv("NANOFB_CACHE_DIR", str(tmp_path / "a"))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert _cache.cache_dir() == tmp_path / "a"
+    monkeypatch.delenv("NANOFB_CACHE_DIR")
+    assert _cache.cache_dir() == tmp_path / "xdg" / "nanofb"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert _cache.cache_dir() == tmp_path / "home" / ".cache" / "nanofb"
+
+
+def test_unwritable_cache_still_derives(monkeypatch, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("a file where the cache folder should be")
+    monkeypatch.setenv("NANOFB_CACHE_DIR", str(blocker))
+    monkeypatch.delenv("NANOFB_NO_CACHE", raising=False)
+    _forget()
+    before = _cache.cache_stats()
+    CALLS["n"] = 0
+    assert sp.srepr(_toy()) == sp.srepr(sp.Mul(2, x + y, evaluate=False) + 2 * y)
+    assert CALLS["n"] == 1 and _delta(before, "write_errors") == 1 and _delta(before, "writes") == 0
+    _forget()
+
+
+def test_failed_replace_leaves_old_entry_and_no_temporary(cache, monkeypatch):
+    _toy()
+    path = _toy.cache_path()
+    intact = path.read_bytes()
+    monkeypatch.setattr(_cache, "source_fingerprint", lambda: "1" * 64)
+
+    def refuse(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(_cache.os, "replace", refuse)
+    _forget()
+    before = _cache.cache_stats()
+    _toy()
+    assert _delta(before, "write_errors") == 1 and CALLS["n"] == 2
+    assert path.read_bytes() == intact and not list(cache.glob(".tmp-*"))
+
+
+def test_results_that_do_not_round_trip_are_not_stored(cache):
+    before = _cache.cache_stats()
+    assert _not_cacheable() == {1, 2}
+    assert _delta(before, "not_exact") == 1 and not _not_cacheable.cache_path().exists()
+
+
+def test_clear_cache_removes_entries(cache):
+    _toy()
+    _toy(5)
+    assert _cache.clear_cache() == 2
+    assert not list(cache.iterdir())
+
+
+def test_cli_cold_and_warm_runs_print_the_same(tmp_path):
+    """End to end in fresh interpreters: derive and write, then load; identical JSON and exit code."""
+    env = {**os.environ, "NANOFB_CACHE_DIR": str(tmp_path / "c")}
+    env.pop("NANOFB_NO_CACHE", None)
+    cmd = [sys.executable, "-m", "nanofb", "check", str(ROOT / "examples" / "paper-uncertain.toml"), "--json"]
+    cold = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=ROOT, check=False)
+    entries = sorted((tmp_path / "c" / "symbolic").glob("*.pkl"))
+    stamps = [p.stat().st_mtime_ns for p in entries]
+    warm = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=ROOT, check=False)
+    assert cold.returncode == warm.returncode == 1  # the paper's uncertain design fails conditions
+    assert cold.stderr == warm.stderr == ""
+    assert json.loads(cold.stdout)["conditions"] and warm.stdout == cold.stdout
+    assert entries and [p.stat().st_mtime_ns for p in entries] == stamps  # read, not rewritten
