@@ -39,6 +39,7 @@ from ._steps import (
     FP_M,
     FP_NOISELIN,
     FP_NSIG,
+    FP_SECANT,
     FP_SIG,
     FP_SIGETA,
     FP_STIFF,
@@ -185,7 +186,7 @@ def simulate(
     fp[FP_VFLOOR] = step.v_floor if step.v_floor is not None else vs
     fp[FP_VMAX], fp[FP_XMAX], fp[FP_SIGETA] = step.v_max, step.x_max, math.sqrt(tp.D_eta / Ts)
     fp[FP_DT], fp[FP_STIFF], fp[FP_NOISELIN] = dt, step.stiff, step.noise_lin
-    fp[FP_NSIG], fp[FP_LATNOISE] = step.n_sigma, step.lat_noise
+    fp[FP_NSIG], fp[FP_LATNOISE], fp[FP_SECANT] = step.n_sigma, step.lat_noise, float(step.secant)
     ip = np.zeros(N_IP, dtype=np.int64)
     ip[IP_SCHEME], ip[IP_MODEL], ip[IP_FRIC] = sch.code, model_code, law.code
     ip[IP_BASE], ip[IP_LEVELS], ip[IP_NSUB], ip[IP_SEED] = base, step.max_level, n_sub, seed

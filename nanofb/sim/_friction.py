@@ -76,15 +76,22 @@ def fric(code, v, F0, F1, v1, vs):
         return F0 + F1 * math.log(v / v1), F1 / v, -F1 / (v * v)
     if code == SMOOTH:
         lr = math.log(2.0 * v1) - F0 / F1  # log of v_r
+        vr = math.exp(lr)  # 0 when it underflows: then only the first branch is taken
         av = abs(v)
-        if av > 0.0 and math.log(av) > lr:
-            t = math.exp(lr - math.log(av))
-            r = math.sqrt(1.0 + t * t)
-            mag = F0 + F1 * math.log(av / v1) + F1 * math.log(0.5 * (1.0 + r))
-            d1 = F1 / (av * r)
-            d2 = -F1 / (av * av * r * r * r)
+        if av > vr:
+            t = vr / av
+            t2 = t * t
+            if t2 < 1e-8:
+                corr = t2 * (0.25 - 0.09375 * t2)  # ln((1 + sqrt(1 + t^2))/2)
+                ir = 1.0 - 0.5 * t2
+            else:
+                r = math.sqrt(1.0 + t2)
+                corr = math.log(0.5 * (1.0 + r))
+                ir = 1.0 / r
+            mag = F0 + F1 * (math.log(av / v1) + corr)
+            d1 = F1 / av * ir
+            d2 = -d1 * ir * ir / av
             return (mag if v > 0 else -mag), d1, (d2 if v > 0 else -d2)
-        vr = math.exp(lr)
         z = v / vr
         r = math.sqrt(1.0 + z * z)
         return F1 * math.asinh(z), F1 / (vr * r), -F1 * z / (vr * vr * r * r * r)

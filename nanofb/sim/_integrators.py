@@ -101,6 +101,10 @@ class StepControl:
         Noise widths of the step accepted in the velocity and displacement tests.
     lat_noise : float
         Lattice resolution is waived when ``F_f2 sqrt(h) <= lat_noise sqrt(D_xi)``.
+    secant : bool
+        Exponential scheme, non-stiff steps: re-take the step with the chord
+        slopes of friction and lattice force over the predicted step
+        (predictor-corrector) instead of the tangents at its start.
     v_max : float
         ``|v|`` [nm/s] beyond which a path is stopped as diverged.
     x_max : float
@@ -115,6 +119,7 @@ class StepControl:
     noise_lin: float = 0.5
     n_sigma: float = 3.0
     lat_noise: float = 0.1
+    secant: bool = True
     v_max: float = 1e11
     x_max: float = 1e9
 
@@ -123,6 +128,10 @@ class StepControl:
             val = getattr(self, f.name)
             key = f"step.{f.name}"
             if f.name == "v_floor" and val is None:
+                continue
+            if f.name == "secant":
+                if not isinstance(val, bool):
+                    raise DesignError(key, f"must be true or false, got {val!r}")
                 continue
             if f.name == "max_level":
                 if isinstance(val, bool) or not isinstance(val, int) or not 0 <= val <= 60:

@@ -120,7 +120,7 @@ def _run_path(p, x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip,
             while top >= 0:
                 dwn, hidn, lev = st_dw[top], st_hid[top], st_lev[top]
                 top -= 1
-                frac = math.ldexp(1.0, -lev)
+                frac = math.ldexp(1.0, -int(lev))
                 h = dt * frac
                 t = (n + off) * dt
                 u_mid = u0 + u_rate * (t + 0.5 * h - t0)

@@ -47,7 +47,7 @@ __all__ = ["ou2_coeffs", "phi1_real", "phi1_complex", "ik_table", "MU_MAX", "WOR
 
 #: Largest real eigenvalue of ``hA`` accepted (growth e^30 in one step).
 MU_MAX = 30.0
-_TAU2 = 1.0 / 16.0  # squared relative half-separation below which series are used
+_TAU2 = 1e-6  # squared relative half-separation below which series are used
 _NT = 14  # series terms
 _KM = 2 * _NT  # highest I_k needed
 #: Length of each row of the scratch array of :func:`ou2_coeffs`.
@@ -92,6 +92,23 @@ def ik_table(t, km, out):
     if t == 0.0:
         for k in range(km + 1):
             out[k] = 1.0 / (k + 1)
+        return
+    if -t <= 0.5:
+        # direct series I_k = sum_n t^n / (n! (n + k + 1)), as many terms as |t| needs
+        nn = 1
+        c = 1.0
+        while nn < 24:
+            c *= t * _INV[nn]
+            nn += 1
+            if abs(c) < 1e-18:
+                break
+        for k in range(km + 1):
+            c = 1.0
+            acc = _INV[k + 1]
+            for n in range(1, nn):
+                c *= t * _INV[n]
+                acc += c * _INV[n + k + 1]
+            out[k] = acc
         return
     et = math.exp(t)
     if -t > 40.0:
@@ -143,23 +160,47 @@ def ou2_coeffs(h, K, c, m, work):
         mu1 = det / mu2
         if mu1 > MU_MAX:
             return 0.0, 0.0, 0.0, 0.0, 0.0, mu1
-        f1 = phi1_real(mu1)
-        f2 = phi1_real(mu2)
+        # three expm1 calls give every exponential needed (e^{2mu} - 1 = g (g + 2))
+        g1 = math.expm1(mu1)
+        g2 = math.expm1(mu2)
+        f1 = g1 / mu1 if mu1 != 0.0 else 1.0
+        f2 = g2 / mu2
         alpha = 0.5 * (f1 + f2)
         beta = (f1 - f2) / (2.0 * d)
-        w = (math.exp(mu1) - math.exp(mu2)) / (2.0 * d)
-        p11 = phi1_real(2.0 * mu1)
+        w = (g1 - g2) / (2.0 * d)
+        p11 = g1 * (g1 + 2.0) / (2.0 * mu1) if mu1 != 0.0 else 1.0
+        p22 = g2 * (g2 + 2.0) / (2.0 * mu2)
         p12 = phi1_real(2.0 * s)
-        p22 = phi1_real(2.0 * mu2)
         jxx = (p11 - 2.0 * p12 + p22) / (4.0 * d2)
         jvv = (mu1 * mu1 * p11 - 2.0 * det * p12 + mu2 * mu2 * p22) / (4.0 * d2)
         return alpha, beta, w, jxx, jvv, mu1
     if d2 <= -_TAU2 * scale:
         dl = math.sqrt(-d2)
-        fr, fi = phi1_complex(s, dl)
-        w = math.exp(s) * math.sin(dl) / dl
-        pr, pi = phi1_complex(2.0 * s, 2.0 * dl)
-        p12 = phi1_real(2.0 * s)
+        # e^z - 1 at z = s + i dl and at 2z from one expm1, cos, sin
+        em = math.expm1(s)
+        cy = math.cos(dl)
+        sy = math.sin(dl)
+        es = em + 1.0
+        hs = 1.0 - cy  # 2 sin^2(dl/2), accurate form below
+        if dl < 0.5:
+            q = math.sin(0.5 * dl)
+            hs = 2.0 * q * q
+        a1 = em * cy - hs  # Re(e^z - 1)
+        b1 = es * sy  # Im(e^z - 1)
+        r1 = s * s + dl * dl
+        if r1 < 0.01:
+            fr, fi = phi1_complex(s, dl)
+            pr, pi = phi1_complex(2.0 * s, 2.0 * dl)
+        else:
+            fr, fi = (a1 * s + b1 * dl) / r1, (b1 * s - a1 * dl) / r1
+            # e^{2z} - 1 = (e^z - 1)(e^z + 1)
+            a2 = a1 * (a1 + 2.0) - b1 * b1
+            b2 = b1 * (a1 + 2.0) + a1 * b1
+            x2, y2 = 2.0 * s, 2.0 * dl
+            r2 = 4.0 * r1
+            pr, pi = (a2 * x2 + b2 * y2) / r2, (b2 * x2 - a2 * y2) / r2
+        w = es * sy / dl
+        p12 = em * (em + 2.0) / (2.0 * s) if s != 0.0 else 1.0
         jxx = (p12 - pr) / (2.0 * dl * dl)
         re_mu2p = (s * s - dl * dl) * pr - 2.0 * s * dl * pi
         jvv = (det * p12 - re_mu2p) / (2.0 * dl * dl)

@@ -28,8 +28,8 @@ from ._ou2 import MU_MAX, ou2_coeffs, phi1_real
 # float parameter slots
 FP_KC, FP_M, FP_F0, FP_F1, FP_F2, FP_V1, FP_A, FP_DPHI, FP_SIG, FP_VS = range(10)
 FP_TOLX, FP_TOLV, FP_VFLOOR, FP_VMAX, FP_XMAX, FP_SIGETA, FP_DT, FP_STIFF, FP_NOISELIN = range(10, 19)
-FP_NSIG, FP_LATNOISE = 19, 20
-N_FP = 21
+FP_NSIG, FP_LATNOISE, FP_SECANT = 19, 20, 21
+N_FP = 22
 # failure codes
 OK, FAIL_VNONPOS, FAIL_NONFINITE, FAIL_DIVERGED, FAIL_NEWTON = 0, 1, 2, 3, 4
 TWO_PI = 2.0 * math.pi
@@ -97,40 +97,74 @@ def _lin_step(h, K, cr, m, bx, bv, sm, work):
 
 @njit(cache=True)
 def step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work):
-    """Exponential (local-linearization) step of the inertial model."""
+    """Exponential (local-linearization) step of the inertial model.
+
+    Stiff steps (``h F'(v)/m > stiff``) linearize friction at the slaved
+    velocity ``V(F_ext)`` (tangent) and the lattice force at ``x``. Other
+    steps linearize along a cheap prediction of the step (semi-implicit Euler
+    for ``v`` with the same ``dW``): friction by its chord between ``v`` and the
+    predicted velocity (a sign change inside the step is then felt), the
+    lattice force by its chord, or, for excursions beyond ``a/pi``, by its
+    average along the predicted path ``-(U(x + dx) - U(x))/dx``
+    (``secant = False``: tangents at the step start).
+    """
     kc, m, F1, F2, a = fp[FP_KC], fp[FP_M], fp[FP_F1], fp[FP_F2], fp[FP_A]
     F0, v1, vs, sig = fp[FP_F0], fp[FP_V1], fp[FP_VS], fp[FP_SIG]
     vfl = fp[FP_VFLOOR]
     L, lk = _lattice(x, fp)
-    Fext = kc * (u_mid - x) - L
+    Fext = kc * (u_mid - x) - L  # spring and lattice force at x
     Fv, cv, _ = fric(code, v, F0, F1, v1, vs)
-    vref, Fr, cr = v, Fv, cv
-    noisy_stiff = False
     if h * cv / m > fp[FP_STIFF]:
         Vs = fric_inv(code, Fext, F0, F1, v1, vs)
         Fs, cs, _ = fric(code, Vs, F0, F1, v1, vs)
         lim = fp[FP_NOISELIN] * (abs(Vs) + vfl)
         if sig * sig / (2.0 * m * cs) <= lim * lim:
-            vref, Fr, cr = Vs, Fs, cs
+            return _finish(x, v, h, dW, Vs, Fext - Fs - cs * (v - Vs), kc + lk, cs, False, code, fp, work)
+        # the noise spreads the velocity beyond the range where friction is
+        # linear before it relaxes: no linearization holds over this step
+        r = _finish(x, v, h, dW, v, Fext - Fv, kc + lk, cv, False, code, fp, work)
+        return r[0], r[1], r[2], r[3], r[4], True, r[6], r[7]
+    if fp[FP_SECANT] == 0.0:
+        return _finish(x, v, h, dW, v, Fext - Fv, kc + lk, cv, False, code, fp, work)
+    # predictor (semi-implicit in the friction slope, stable for any h F'/m)
+    vp = v + ((Fext - Fv) * h + sig * dW) / (m + cv * h)
+    xp = x + 0.5 * h * (v + vp)
+    dvp, dxp = vp - v, xp - x
+    cs = cv
+    if abs(dvp) > 1e-9 * (abs(v) + vfl) and not (code == PAPER and vp <= 0.0):
+        cs = max((fric(code, vp, F0, F1, v1, vs)[0] - Fv) / dvp, 0.0)
+    K = kc + lk
+    if F2 > 0.0 and abs(dxp) > 1e-9 * a:
+        if abs(dxp) <= a / math.pi:
+            K = kc + (_lattice(xp, fp)[0] - L) / dxp
         else:
-            # the noise spreads the velocity beyond where friction is linear
-            # before it relaxes: no linearization holds over this step
-            noisy_stiff = True
-    f = Fext - Fr - cr * (v - vref)
-    sm = sig / m
-    frozen = False
+            th = TWO_PI * x / a + fp[FP_DPHI]
+            kdx = TWO_PI * dxp / a
+            Lav = F2 * (math.cos(th) - math.cos(th + kdx)) / kdx
+            return _finish(x, v, h, dW, v, Fext + L - Lav - Fv, kc, cs, True, code, fp, work)
+    return _finish(x, v, h, dW, v, Fext - Fv, K, cs, False, code, fp, work)
+
+
+@njit(cache=True)
+def _finish(x, v, h, dW, vref, f, K, c, frozen, code, fp, work):
+    """Linearized exact step with force ``f`` at ``(x, v)``, stiffness ``K``, damping ``c``.
+
+    Falls back to the frozen lattice (stiffness ``k_c``) when ``K < 0`` would
+    grow beyond ``MU_MAX`` or the step leaves the range ``a/pi`` in which a
+    lattice linearization holds. Returns the step tuple (see module doc).
+    """
+    kc, m, F2, a = fp[FP_KC], fp[FP_M], fp[FP_F2], fp[FP_A]
+    sm = fp[FP_SIG] / m
     ok = False
-    dxm, dvm, qx, qv, rxx, rxv, rvv = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    if F2 > 0.0:
-        dxm, dvm, qx, qv, rxx, rxv, rvv, ok = _lin_step(h, kc + lk, cr, m, v, f / m, sm, work)
-        if ok and abs(dxm + qx * dW) > a / math.pi:
-            ok = False
+    if F2 > 0.0 and not frozen:
+        dxm, dvm, qx, qv, rxx, rxv, rvv, ok = _lin_step(h, K, c, m, v, f / m, sm, work)
+        ok = ok and abs(dxm + qx * dW) <= a / math.pi
     if not ok:
         frozen = F2 > 0.0
-        dxm, dvm, qx, qv, rxx, rxv, rvv, ok = _lin_step(h, kc, cr, m, v, f / m, sm, work)
+        dxm, dvm, qx, qv, rxx, rxv, rvv, ok = _lin_step(h, kc, c, m, v, f / m, sm, work)
     dx = dxm + qx * dW
     dv = dvm + qv * dW
-    refine = noisy_stiff or _criteria(v, dx, dv, vref, qx, qv, h, fp)
+    refine = _criteria(v, dx, dv, vref, qx, qv, h, fp)
     if code == PAPER and v + dv <= 0.0:
         refine = True
     return dx, dv, rxx, rxv, rvv, refine, OK, frozen

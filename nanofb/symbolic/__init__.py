@@ -1,9 +1,19 @@
 """Symbolic layer: the closed-loop error system, Routh arrays, stationary covariance.
 
 Every expression is derived by sympy from the model equations; numeric code
-obtains them through cached ``lambdify`` (:func:`numeric_function`).
+obtains them through cached ``lambdify`` (:func:`numeric_function`). The
+derivations are memoized on disk (:func:`disk_cached`, ``$NANOFB_CACHE_DIR``,
+off with ``NANOFB_NO_CACHE=1``) so that a new process reads them instead of
+deriving them again.
 """
 
+from ._cache import cache_dir as cache_dir
+from ._cache import cache_enabled as cache_enabled
+from ._cache import cache_stats as cache_stats
+from ._cache import canonical_form as canonical_form
+from ._cache import clear_cache as clear_cache
+from ._cache import disk_cached as disk_cached
+from ._cache import source_fingerprint as source_fingerprint
 from ._covariance import COVARIANCE_MODELS as COVARIANCE_MODELS
 from ._covariance import StationaryCovariance as StationaryCovariance
 from ._covariance import stationary_covariance as stationary_covariance

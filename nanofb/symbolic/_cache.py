@@ -34,8 +34,9 @@ tree is the derived tree. Before an entry is written it is loaded back and
 compared by :func:`canonical_form` (``srepr`` of every expression); an entry
 that does not round-trip exactly is not stored.
 
-The entries are pickles; only classes from ``sympy``, ``nanofb`` and a few
-builtins may be loaded from them.
+The entries are pickles; only classes from ``sympy``, ``nanofb.symbolic``,
+``nanofb.check`` and plain builtin containers may be loaded from them (a
+hostile or damaged payload is refused, not executed).
 """
 
 from __future__ import annotations
@@ -111,8 +112,9 @@ def fingerprint_of(roots: tuple[Path, ...], *, versions: str) -> str:
     h.update(versions.encode())
     for root in roots:
         for path in sorted(root.rglob("*.py")):
-            h.update(b"\0" + f"{root.name}/{path.relative_to(root).as_posix()}".encode() + b"\0")
-            h.update(path.read_bytes())
+            data = path.read_bytes()
+            h.update(f"{root.name}/{path.relative_to(root).as_posix()}\0{len(data)}\0".encode())
+            h.update(data)
     return h.hexdigest()
 
 
@@ -125,7 +127,11 @@ def _versions() -> str:
 
 @functools.lru_cache(maxsize=1)
 def source_fingerprint() -> str:
-    """Key of every entry: sources of ``nanofb/symbolic`` and ``nanofb/check`` plus versions."""
+    """Key of every entry: sources of ``nanofb/symbolic`` and ``nanofb/check`` plus versions.
+
+    Computed once, when this module is imported, so that it describes the code
+    the process runs even if the files are edited later.
+    """
     return fingerprint_of(_source_roots(), versions=_versions())
 
 
@@ -216,16 +222,17 @@ class _Pickler(pickle.Pickler):
         return NotImplemented
 
 
-_BUILTINS = {"tuple", "list", "dict", "set", "frozenset", "bool", "int", "float", "complex", "str", "object"}
+_ALLOWED_MODULES = ("sympy.", "nanofb.symbolic.", "nanofb.check.")
+_ALLOWED_BUILTINS = {"tuple", "list", "dict", "set", "frozenset", "bool", "int", "float", "complex", "str"}
 
 
 class _Unpickler(pickle.Unpickler):
+    """Loads only sympy classes, nanofb's symbolic/check classes and plain containers."""
+
     def find_class(self, module: str, name: str) -> Any:
-        top = module.split(".", 1)[0]
-        if top in ("sympy", "nanofb", "mpmath") or (module in ("builtins", "copyreg") and (
-                name in _BUILTINS or name.startswith("_reconstructor") or name == "__newobj__")):
+        if module.startswith(_ALLOWED_MODULES) or (module == "builtins" and name in _ALLOWED_BUILTINS):
             return super().find_class(module, name)
-        raise pickle.UnpicklingError(f"class {module}.{name} is not allowed in the symbolic cache")
+        raise pickle.UnpicklingError(f"{module}.{name} is not allowed in the symbolic cache")
 
 
 def _dumps(obj: Any) -> bytes:
@@ -282,7 +289,7 @@ def _write(path: Path, name: str, key_hash: str, value: Any) -> None:
     try:
         payload = _dumps(value)
         exact = canonical_form(_loads(payload)) == canonical_form(value)
-    except (pickle.PicklingError, TypeError, AttributeError, RecursionError) as exc:
+    except (pickle.PicklingError, *_LOAD_ERRORS) as exc:
         _log.debug("%s is not cacheable (%s)", name, exc)
         exact = False
     if not exact:
@@ -319,11 +326,21 @@ def _arg_text(x: Any) -> str:
 def disk_cached(func: F) -> F:
     """Memoize a derivation in the process and on disk (see module notes).
 
-    The arguments are bound to the signature with defaults applied, so
-    ``f("paper")`` and ``f(model="paper")`` are one entry; sympy arguments are
-    keyed by their :func:`canonical_form`. The wrapper has ``cache_clear()``
-    (in-process memo only), ``cache_path(*args, **kwargs)`` (the entry file)
-    and ``derive(*args, **kwargs)`` (run the derivation, no memo, no disk).
+    Parameters
+    ----------
+    func : callable
+        A pure derivation: its result depends only on its arguments and on the
+        sources the :func:`source_fingerprint` covers, and is built of sympy
+        objects, frozen dataclasses, tuples, lists, dicts and plain scalars.
+
+    Returns
+    -------
+    callable
+        Same signature. The arguments are bound with defaults applied, so
+        ``f("paper")`` and ``f(model="paper")`` are one entry; sympy arguments
+        are keyed by their :func:`canonical_form`. It has ``cache_clear()``
+        (the in-process memo only) and ``cache_path(*args, **kwargs)`` (the
+        entry file of those arguments).
     """
     name = f"{func.__module__}.{func.__qualname__}"
     signature = inspect.signature(func)
@@ -356,6 +373,8 @@ def disk_cached(func: F) -> F:
 
     wrapper.cache_clear = memo.clear  # type: ignore[attr-defined]
     wrapper.cache_path = lambda *a, **k: _entry_path(name, key_of(a, k))  # type: ignore[attr-defined]
-    wrapper.derive = func  # type: ignore[attr-defined]
     _REGISTRY.append(wrapper)
     return wrapper  # type: ignore[return-value]
+
+
+source_fingerprint()

@@ -24,7 +24,7 @@ from ._region import RegionCache, RegionGrid
 from ._save import save_design
 from ._sim import noisy_ensemble, short_sim
 from ._state import SLIDERS, slider_bounds, tuning_state, uncertainty_values
-from ._view import RegionView
+from ._view import PoleView, RegionView
 
 __all__ = ["GainTuner", "ANALYSIS_PARTS"]
 
@@ -89,8 +89,9 @@ class GainTuner:
         self.design: Design = base
         self.check = self.poles = self.region = self.sim = self.ensemble = self.saved = None
         self.timings: dict[str, float] = {}
-        self._figs = {"poles": new_figure(5.6, 4.2), "sim": new_figure(5.6, 3.4)}
+        self._figs = {"sim": new_figure(5.6, 3.4)}
         self.region_view = RegionView(self.grid, self.cache)
+        self.pole_view = PoleView()
         self._muted = False
 
         self._bases: dict[str, Design] = {**PRESETS, base.name: base}
@@ -238,7 +239,7 @@ class GainTuner:
 
     def _update_poles(self) -> None:
         self.poles = pole_map(self.design)
-        self.images["poles"].value = _draw(self._figs["poles"], self.poles.plot)
+        self.images["poles"].value = self.pole_view.update(self.poles)
 
     def _update_region(self) -> None:
         self.images["region"].value = self.region_view.update(self.design)

@@ -11,7 +11,8 @@ import os
 from pathlib import Path
 from typing import Any
 
-__all__ = ["NOTEBOOKS", "QUICK_ENV", "execute_notebook", "stored_outputs", "tagged_png", "save_screenshot"]
+__all__ = ["NOTEBOOKS", "QUICK_ENV", "execute_notebook", "execute_notebooks", "stored_outputs", "tagged_png",
+           "save_screenshot"]
 
 #: The notebooks shipped under ``notebooks/`` (in reading order).
 NOTEBOOKS = ("01_gain_tuning.ipynb", "02_stability_regions.ipynb", "03_reproduce_paper.ipynb")
@@ -60,6 +61,50 @@ def execute_notebook(path: str | os.PathLike[str], *, quick: bool = True,
 
     path = Path(path)
     nb = nbformat.read(path, as_version=4)
+    env = _kernel_env(quick, no_progress)
+    workdir = Path(cwd) if cwd is not None else path.parent
+    client = NotebookClient(nb, timeout=timeout, kernel_name="python3", allow_errors=False,
+                            resources={"metadata": {"path": str(workdir)}})
+    client.execute(env=env, cwd=str(workdir))
+    return nb
+
+
+def execute_notebooks(paths: list[str | os.PathLike[str]], *, quick: bool = True,
+                      cwd: str | os.PathLike[str] | None = None, timeout: int = 600,
+                      no_progress: bool = True) -> list[Any]:
+    """Execute several notebooks concurrently, each in its own clean kernel.
+
+    The kernels are separate processes, so on a multi-core machine the
+    notebooks run in parallel. Parameters as for :func:`execute_notebook`.
+
+    Returns
+    -------
+    list
+        Per notebook, the executed notebook or the exception its execution raised
+        (e.g. ``CellExecutionError``), in the order of ``paths``.
+    """
+    import asyncio
+
+    nbformat = _nbformat()
+    from nbclient import NotebookClient
+
+    env = _kernel_env(quick, no_progress)
+    clients = []
+    for path in paths:
+        path = Path(path)
+        workdir = str(Path(cwd) if cwd is not None else path.parent)
+        nb = nbformat.read(path, as_version=4)
+        clients.append((NotebookClient(nb, timeout=timeout, kernel_name="python3", allow_errors=False,
+                                       resources={"metadata": {"path": workdir}}), workdir))
+
+    async def run_all() -> list[Any]:
+        jobs = [c.async_execute(env=env, cwd=w) for c, w in clients]
+        return list(await asyncio.gather(*jobs, return_exceptions=True))
+
+    return asyncio.run(run_all())
+
+
+def _kernel_env(quick: bool, no_progress: bool) -> dict[str, str]:
     env = dict(os.environ)
     env.pop("MPLBACKEND", None)  # the notebooks choose the inline backend themselves
     env[QUICK_ENV] = "1" if quick else "0"
@@ -67,11 +112,7 @@ def execute_notebook(path: str | os.PathLike[str], *, quick: bool = True,
         env["NANOFB_NO_PROGRESS"] = "1"
     else:
         env.pop("NANOFB_NO_PROGRESS", None)
-    workdir = Path(cwd) if cwd is not None else path.parent
-    client = NotebookClient(nb, timeout=timeout, kernel_name="python3", allow_errors=False,
-                            resources={"metadata": {"path": str(workdir)}})
-    client.execute(env=env, cwd=str(workdir))
-    return nb
+    return env
 
 
 def stored_outputs(path: str | os.PathLike[str]) -> list[int]:

@@ -61,12 +61,41 @@ class PoleMap:
         """Nominal pole with the largest real part (it sets the settling time)."""
         return complex(self.nominal[np.argmax(self.nominal.real)])
 
-    def plot(self, ax: Any = None) -> Any:
+    @property
+    def all_poles(self) -> np.ndarray:
+        """Nominal and (if any) frozen-time poles, flattened."""
+        return self.nominal if self.frozen is None else np.concatenate([self.nominal, self.frozen.ravel()])
+
+    def span(self) -> tuple[int, int]:
+        """Decade exponents ``(lo, hi)`` that hold every pole modulus: ``10**lo <= |s| < 10**hi``."""
+        mags = np.abs(self.all_poles)
+        mags = mags[mags > 0]
+        if not mags.size:
+            return 0, 1
+        return math.floor(math.log10(mags.min())), math.ceil(math.log10(mags.max())) + 1
+
+    def title(self) -> str:
+        """Axes title: the slowest nominal pole and the overall verdict."""
+        slow = self.slowest
+        verdict = "stable" if self.stable else "UNSTABLE"
+        return f"poles ({verdict}): slowest nominal {slow.real:.3g}{slow.imag:+.3g}j /s"
+
+    def plot(self, ax: Any = None, *, span: tuple[int, int] | None = None) -> Any:
         """Poles in the complex plane on symmetric-log axes; returns a :class:`~nanofb.plot.PlotHandle`.
 
-        Layers: ``"nominal"``, ``"frozen"`` (loci over the phase), ``"axis"``
-        (the imaginary axis, the stability boundary). Ticks every few decades
-        with plain labels (drawing is fast enough for a slider callback).
+        Parameters
+        ----------
+        ax : matplotlib Axes, optional
+        span : (int, int), optional
+            Decade exponents of the axes (default :meth:`span`): linear within
+            ``10**lo``, logarithmic out to ``+-10**hi``. The right half-plane
+            (unstable) is shaded.
+
+        Returns
+        -------
+        PlotHandle
+            Layers ``"nominal"``, ``"frozen"`` (loci over the phase, with an
+            uncertainty), ``"axis"`` (the stability boundary) and ``"title"``.
         """
         from ..plot import PlotHandle
 
@@ -77,11 +106,9 @@ class PoleMap:
         else:
             fig = ax.figure
         h = PlotHandle(fig, ax)
-        allp = self.nominal if self.frozen is None else np.concatenate([self.nominal, self.frozen.ravel()])
-        mags = np.abs(allp[np.abs(allp) > 0])
-        lo = math.floor(math.log10(mags.min())) if mags.size else 0
-        hi = math.ceil(math.log10(mags.max())) + 1 if mags.size else 1
-        lin = 10.0**lo
+        lo, hi = self.span() if span is None else span
+        lin, big = 10.0**lo, 10.0**hi
+        ax.axvspan(0.0, big, color="#fce8e6", lw=0, label="unstable half-plane")
         if self.frozen is not None:
             fr = self.frozen
             h.add("frozen", ax.plot(fr.real.ravel(), fr.imag.ravel(), ".", ms=3, color="tab:orange",
@@ -100,13 +127,11 @@ class PoleMap:
         ax.set_xticks(ticks, labels, fontsize=7)
         ax.set_yticks(ticks, labels, fontsize=7)
         ax.minorticks_off()
-        right = max(float(allp.real.max()), 0.0)
-        ax.set_xlim(-(10.0**hi), max(lin, 3.0 * right))
-        ax.set_ylim(-(10.0**hi), 10.0**hi)
+        ax.set_xlim(-big, big)
+        ax.set_ylim(-big, big)
         ax.set_xlabel("Re s [1/s] (symlog)")
         ax.set_ylabel("Im s [1/s] (symlog)")
-        slow = self.slowest
-        ax.set_title(f"poles: slowest {slow.real:.3g}{slow.imag:+.3g}j /s", fontsize=10)
+        h.add("title", ax.set_title(self.title(), fontsize=10))
         ax.legend(fontsize=7, loc="upper left")
         ax.grid(alpha=0.3)
         return h
