@@ -46,7 +46,12 @@ ACCEPTED_KEYS["plant"]["sqrt_D_eta"] = "nN*s**0.5"
 
 @lru_cache(maxsize=1)
 def _ureg() -> pint.UnitRegistry:
-    return pint.UnitRegistry()
+    if os.environ.get("NANOFB_NO_CACHE"):
+        return pint.UnitRegistry()
+    try:  # pint's own parsed-definitions cache: 10x faster registry start
+        return pint.UnitRegistry(cache_folder=":auto:")
+    except Exception:  # an unwritable cache folder must not stop a check
+        return pint.UnitRegistry()
 
 
 def _quantity(text: Any, unit: str, key: str) -> float:

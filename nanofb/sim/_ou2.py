@@ -180,7 +180,7 @@ def ou2_coeffs(h, K, c, m, work):
         em = math.expm1(s)
         cy = math.cos(dl)
         sy = math.sin(dl)
-        es = em + 1.0
+        es = math.exp(s) if s < -0.5 else em + 1.0
         hs = 1.0 - cy  # 2 sin^2(dl/2), accurate form below
         if dl < 0.5:
             q = math.sin(0.5 * dl)
