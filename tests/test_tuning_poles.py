@@ -8,6 +8,7 @@ import pytest
 
 from nanofb import PRESETS, Uncertainty
 from nanofb.tuning import pole_map
+from nanofb.tuning._view import PoleView
 
 
 def _vieta(roots, coeffs, rtol):
@@ -89,7 +90,7 @@ def test_paper_uncertainty_destabilizes_some_frozen_phase():
 
 def test_plot_handle_and_input_checks():
     h = pole_map(PRESETS["paper-uncertain"], n_theta=8).plot()
-    assert set(h.lines) == {"nominal", "frozen", "axis"}
+    assert set(h.lines) == {"nominal", "frozen", "axis", "title"}
     assert h.axes.get_xscale() == "symlog"
     x, _ = h.lines["nominal"][0].get_data()
     assert np.allclose(np.sort(x), np.sort(pole_map(PRESETS["paper-uncertain"]).nominal.real))
@@ -102,3 +103,27 @@ def test_plot_handle_and_input_checks():
         pole_map("paper-feedback")
     with pytest.raises(TypeError):
         pole_map(PRESETS["paper-feedback"], 12)
+
+
+def test_pole_view_blits_equal_a_full_redraw_and_redraws_when_poles_leave_the_axes():
+    from io import BytesIO
+
+    from matplotlib.image import imread
+
+    d = PRESETS["paper-uncertain"]
+    view = PoleView()
+    first = view.update(pole_map(d, n_theta=8))
+    moved = pole_map(d.with_gains(k_x=20.0), n_theta=8)
+    png = view.update(moved)
+    assert (view.redraws, view.blits) == (1, 1)
+    fresh = PoleView()
+    fresh.update(pole_map(d, n_theta=8))  # same axes as `view`
+    a, b = imread(BytesIO(png)), imread(BytesIO(fresh.update(moved)))
+    assert np.array_equal(a, b) and not np.array_equal(a, imread(BytesIO(first)))
+    # a slow pole decades below the axes forces a redraw with a wider span
+    lo = view.span[0]
+    view.update(pole_map(d.with_gains(k_I=1e-9), n_theta=8))
+    assert view.redraws == 2 and view.span[0] < lo
+    # dropping the uncertainty changes the layers: redraw
+    view.update(pole_map(d.nominal()))
+    assert view.redraws == 3

@@ -80,6 +80,24 @@ def _ordered_product(E: np.ndarray) -> np.ndarray:
     return E[..., 0, :, :]
 
 
+def _scaled_product(E: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Like :func:`_ordered_product` but renormalized: returns ``(M, log_s)`` with product ``exp(log_s) M``.
+
+    Each partial product is divided by its largest entry, so a strongly
+    unstable monodromy (multipliers beyond the float range) stays finite.
+    """
+    log_s = np.zeros(E.shape[:-3])
+    while E.shape[-3] > 1:
+        n = E.shape[-3]
+        pairs = E[..., 1 : n - n % 2 : 2, :, :] @ E[..., 0 : n - n % 2 : 2, :, :]
+        E = np.concatenate([pairs, E[..., n - 1 :, :, :]], axis=-3) if n % 2 else pairs
+        norm = np.abs(E).max(axis=(-2, -1))
+        norm = np.where(norm > 0, norm, 1.0)
+        E = E / norm[..., None, None]
+        log_s = log_s + np.log(norm).sum(axis=-1)
+    return E[..., 0, :, :], log_s
+
+
 def monodromy(A_fun: Callable[[np.ndarray], np.ndarray], period: float, *, n_sub: int = 64,
               method: str | Callable = "cf4") -> np.ndarray:
     """Monodromy matrix ``Phi(period, 0)`` of ``dX/dt = A(t) X``.
@@ -365,7 +383,11 @@ def floquet_spectral_radius(design: Design, *, n_sub: int = 32, method: str = "c
         for start in range(0, n, chunk):
             sl = slice(start, min(n, start + chunk))
             A_fun, period, _ = periodic_matrix(design, **{k: v[sl] for k, v in flat.items()})
-            M = monodromy(A_fun, period, n_sub=n_sub, method=method)
-            out[sl] = np.abs(np.linalg.eigvals(M)).max(axis=-1)
+            step = METHODS[method][1] if isinstance(method, str) else method
+            h = period / int(n_sub)
+            M, log_s = _scaled_product(step(A_fun, np.arange(int(n_sub)) * h, h))
+            # radius = exp(log_s) * radius(M): beyond the float range it is +inf (unstable), never NaN
+            with np.errstate(over="ignore"):
+                out[sl] = np.exp(log_s + np.log(np.abs(np.linalg.eigvals(M)).max(axis=-1)))
             bar.update(sl.stop - sl.start)
     return out.reshape(batch)

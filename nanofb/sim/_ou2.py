@@ -167,7 +167,7 @@ def ou2_coeffs(h, K, c, m, work):
         f2 = g2 / mu2
         alpha = 0.5 * (f1 + f2)
         beta = (f1 - f2) / (2.0 * d)
-        w = (g1 - g2) / (2.0 * d)
+        w = ((math.exp(mu1) - math.exp(mu2)) if mu2 < -0.5 else (g1 - g2)) / (2.0 * d)
         p11 = g1 * (g1 + 2.0) / (2.0 * mu1) if mu1 != 0.0 else 1.0
         p22 = g2 * (g2 + 2.0) / (2.0 * mu2)
         p12 = phi1_real(2.0 * s)
@@ -188,7 +188,7 @@ def ou2_coeffs(h, K, c, m, work):
         a1 = em * cy - hs  # Re(e^z - 1)
         b1 = es * sy  # Im(e^z - 1)
         r1 = s * s + dl * dl
-        if r1 < 0.01:
+        if r1 < 1e-6:
             fr, fi = phi1_complex(s, dl)
             pr, pi = phi1_complex(2.0 * s, 2.0 * dl)
         else:
