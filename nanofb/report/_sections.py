@@ -76,8 +76,8 @@ def analysis_section(fb: Design, unc: Design, out: Path, figures: dict[str, Path
           "![nominal region](region_nominal.png)", "",
           "Robust region for the paper's uncertainty box (every parameter in [-|D|, |D|] and every lattice "
           "phase, frozen time), the paper's sufficient bound `Upper bound of kI`, the Monte Carlo "
-          "cross-check, and the Floquet (time-periodic) stability of the signed uncertain plant beside its frozen-time "
-          "stability:", "", "![robust region](region_robust.png)", "",
+          "cross-check, and the Floquet (time-periodic) stability of the signed uncertain plant "
+          "beside its frozen-time stability:", "", "![robust region](region_robust.png)", "",
           md_table(["quantity", "value", "note"], rows), ""]
     numbers = {"kI_nominal_bound": kI_nom, "kI_robust_paper": chk["kI_robust"].rhs,
                "delta_x_locked": locked.delta_x, "delta_x_independent": indep.delta_x,
