@@ -53,7 +53,7 @@ from ._steps import (
     N_FP,
 )
 
-__all__ = ["simulate"]
+__all__ = ["simulate", "default_dt"]
 
 #: Base steps per kernel call above which paths are integrated in parallel.
 _PARALLEL_MIN_STEPS = 2000
@@ -71,6 +71,29 @@ def _pick(registry: dict, name, key: str):
     if name not in registry:
         raise DesignError(key, f"unknown {key} {name!r}; known: {', '.join(registry)}")
     return registry[name]
+
+
+def default_dt(design: Design, Ts: float) -> float:
+    """Default base step: ``Ts/10``, or finer when the thermal noise is not weak.
+
+    With ``D_xi >= 0.1 * 2 F_f1 m v*`` (the velocity half of the paper's
+    ``Tiny fluctuation condition`` fails) the velocity is noise driven: it
+    decorrelates in ``tau = (sqrt(D_xi)/F_c)^2`` with the Coulomb-like friction
+    level ``F_c = F_f0 + F_f1 ln(v_n/v_1)`` at the noise velocity
+    ``v_n = D_xi/(2 m F_f0)``. The step is then ``tau/8`` rounded down to
+    ``Ts/2^k`` (measured: ~1 % on sigma_x for the paper's noise,
+    ``docs/simulator.md``).
+    """
+    p = design.true_plant()
+    vs = design.motion.v_star
+    dt = Ts / 10.0
+    if p.D_xi >= 0.1 * 2.0 * p.F_f1 * p.m * vs:
+        vn = p.D_xi / (2.0 * p.m * max(p.F_f0, p.F_f1))
+        Fc = max(p.F_f0 + p.F_f1 * math.log(max(vn / p.v_1, 1.0)), p.F_f1)
+        tau = p.D_xi / (Fc * Fc)
+        k = max(0, math.ceil(math.log2(Ts / (tau / 8.0))))
+        dt = min(dt, Ts / 2.0**k)
+    return dt
 
 
 def _progress_enabled(progress: bool) -> bool:
@@ -111,7 +134,8 @@ def simulate(
         Non-negative seed; with the same seed, root step and nodes every
         random number is the same whatever the thread count.
     dt : float or None
-        Base step [s], ``Ts / n`` for an integer ``n``; default ``Ts/10``.
+        Base step [s], ``Ts / n`` for an integer ``n``; default
+        :func:`default_dt` (``Ts/10``, finer for strong thermal noise).
     model : str
         ``inertial`` or ``overdamped``.
     friction : str
@@ -159,7 +183,7 @@ def simulate(
     n_paths, seed = int(n_paths), int(seed)
 
     Ts = float(Ts) if Ts is not None else design.controller.T / 100.0
-    dt = float(dt) if dt is not None else Ts / 10.0
+    dt = float(dt) if dt is not None else default_dt(design, Ts)
     n_sub = _multiple(Ts, dt, "dt", "Ts")
     n_samples = _multiple(float(t_end), Ts, "t_end", "t_end")
     bdt = float(brownian_dt) if brownian_dt is not None else dt

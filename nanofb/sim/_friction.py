@@ -66,7 +66,7 @@ FRICTION_LAWS: dict[str, FrictionLaw] = {
 }
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def fric(code, v, F0, F1, v1, vs):
     """Friction force, slope and curvature ``(F, F', F'')`` at velocity ``v``.
 
@@ -99,7 +99,7 @@ def fric(code, v, F0, F1, v1, vs):
     return F0 + F1 * math.log(vs / v1) + F1 / vs * (v - vs), F1 / vs, 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def fric_inv(code, F, F0, F1, v1, vs):
     """Velocity at which the friction force equals ``F`` (huge values are capped at 1e300)."""
     if code == PAPER:
@@ -116,7 +116,7 @@ def fric_inv(code, F, F0, F1, v1, vs):
     return vs + (F - F0 - F1 * math.log(vs / v1)) * vs / F1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _force_array(code, v, F0, F1, v1, vs):
     out = np.empty((3, v.shape[0]))
     for i in range(v.shape[0]):

@@ -65,7 +65,7 @@ N_COUNTS = 4
 _MAX_STACK = 72
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _step(scheme, model, x, v, t, h, dW, u_mid, code, fp, work):
     if model == MODEL_INERTIAL:
         if scheme == SCHEME_EXP:
@@ -78,7 +78,7 @@ def _step(scheme, model, x, v, t, h, dW, u_mid, code, fp, work):
     return step_overdamped_exp(x, v, t, h, dW, u_mid, code, fp, work)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _base_increment(sk, p, n, b, dt):
     """Brownian increment of base step ``n`` (depth ``b`` in its root) and its node id."""
     j = n >> b
@@ -95,7 +95,7 @@ def _base_increment(sk, p, n, b, dt):
     return j, hid, dw
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _run_path(p, x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip, fint, eta, ws, wi):
     scheme, model, code = ip[IP_SCHEME], ip[IP_MODEL], ip[IP_FRIC]
     b, nlev, nsub = ip[IP_BASE], ip[IP_LEVELS], ip[IP_NSUB]
@@ -169,7 +169,7 @@ def _run_path(p, x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip,
     x[p], v[p] = xp, vp
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy")
 def advance(x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip, fint, eta, ws, wi):
     """Advance all live paths by ``n_int`` sample intervals (in place).
 
@@ -206,7 +206,7 @@ def advance(x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip, fint
         _run_path(p, x, v, status, tfail, counts, u0[p], u_rate, n0, k0, n_int, fp, ip, fint, eta, ws, wi)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance_serial(x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip, fint, eta, ws, wi):
     """:func:`advance` on one thread (for calls too short to pay for a parallel launch)."""
     for p in range(x.shape[0]):

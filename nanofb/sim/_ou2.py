@@ -59,7 +59,7 @@ _C2 = np.array([1.0] + [2.0 ** (2 * n - 1) / math.factorial(2 * n) for n in rang
 _CS = np.array([4.0**n / math.factorial(2 * n + 1) for n in range(_NT)])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def phi1_real(z):
     """``(e^z - 1)/z`` for real ``z`` (``1`` at ``z = 0``)."""
     if z == 0.0:
@@ -67,7 +67,7 @@ def phi1_real(z):
     return math.expm1(z) / z
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def phi1_complex(x, y):
     """Real and imaginary parts of ``(e^z - 1)/z`` at ``z = x + iy``."""
     r2 = x * x + y * y
@@ -86,7 +86,7 @@ def phi1_complex(x, y):
     return (a * x + b * y) / r2, (b * x - a * y) / r2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def ik_table(t, km, out):
     """Fill ``out[k] = int_0^1 theta^k exp(theta t) dtheta`` for ``k <= km``, ``t <= 0``."""
     if t == 0.0:
@@ -130,7 +130,7 @@ def ik_table(t, km, out):
         out[k - 1] = (et - t * out[k]) * _INV[k]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _sinhc_cosh(d2):
     """``(sinh(d)/d, cosh(d))`` as functions of ``d^2`` (any sign), for ``|d^2| <= 1``."""
     s, c = 0.0, 0.0
@@ -140,7 +140,7 @@ def _sinhc_cosh(d2):
     return s, c
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def ou2_coeffs(h, K, c, m, work):
     """Coefficients ``(alpha, beta, w, Jxx, Jvv, mu_max)`` of a step (see module doc).
 

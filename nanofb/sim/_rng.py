@@ -65,20 +65,20 @@ _ZX, _ZR = _zig_tables()
 _ZR_TAIL = 3.442619855899
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _mix(z):
     z = (z ^ (z >> _S30)) * _M1
     z = (z ^ (z >> _S27)) * _M2
     return z ^ (z >> _S31)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def seed_key(seed):
     """Key of a seed (``seed`` is a non-negative int)."""
     return _mix(_mix(_U(seed) ^ _DOMAIN) + _GOLDEN)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def node_key(skey, path, j, node):
     """Key of ``(path, j, node)`` under a seed key: three chained mixes."""
     z = _mix(skey + (_U(path) + _ONE) * _GOLDEN)
@@ -86,18 +86,18 @@ def node_key(skey, path, j, node):
     return _mix(z + (_U(node) + _ONE) * _GOLDEN)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _word(key, counter):
     return _mix(key + _U(counter) * _GOLDEN)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _unit(word):
     """Uniform in (0, 1) from the top 53 bits."""
     return (np.float64(word >> _S11) + 0.5) * _TWO53
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def normal(key, stream):
     """Standard normal number ``stream`` (0 <= stream < 2**20) of ``key``."""
     c = stream * 64 + 1
@@ -124,7 +124,7 @@ def normal(key, stream):
         c += 1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _normals(seed, paths, js, nodes, stream):
     out = np.empty(paths.shape[0])
     sk = seed_key(seed)

@@ -35,14 +35,14 @@ OK, FAIL_VNONPOS, FAIL_NONFINITE, FAIL_DIVERGED, FAIL_NEWTON = 0, 1, 2, 3, 4
 TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _lattice(x, fp):
     th = TWO_PI * x / fp[FP_A] + fp[FP_DPHI]
     F2 = fp[FP_F2]
     return F2 * math.sin(th), F2 * TWO_PI / fp[FP_A] * math.cos(th)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _criteria(v, dx, dv, vref, qx, qv, h, fp):
     """Step-size test on the prediction from ``dW`` alone; True means refine.
 
@@ -64,7 +64,7 @@ def _criteria(v, dx, dv, vref, qx, qv, h, fp):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _lin_step(h, K, cr, m, bx, bv, sm, work):
     """Mean (incl. the dW coefficients) and residual factors of the linearized step."""
     al, be, w, jxx, jvv, mu = ou2_coeffs(h, K, cr, m, work)
@@ -95,7 +95,7 @@ def _lin_step(h, K, cr, m, bx, bv, sm, work):
     return dxm, dvm, qx, qv, sh * h * lxx, sh * h * lxv, sh * lvv, True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work):
     """Exponential (local-linearization) step of the inertial model.
 
@@ -145,7 +145,7 @@ def step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work):
     return _finish(x, v, h, dW, v, Fext - Fv, K, cs, False, code, fp, work)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _finish(x, v, h, dW, vref, f, K, c, frozen, code, fp, work):
     """Linearized exact step with force ``f`` at ``(x, v)``, stiffness ``K``, damping ``c``.
 
@@ -170,7 +170,7 @@ def _finish(x, v, h, dW, vref, f, K, c, frozen, code, fp, work):
     return dx, dv, rxx, rxv, rvv, refine, OK, frozen
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def step_inertial_euler(x, v, t, h, dW, u_mid, code, fp, work):
     """Euler-Maruyama step of the inertial model (forces at the step start)."""
     m = fp[FP_M]
@@ -185,7 +185,7 @@ def step_inertial_euler(x, v, t, h, dW, u_mid, code, fp, work):
     return dx, dv, 0.0, 0.0, 0.0, refine, OK, False
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def step_inertial_implicit(x, v, t, h, dW, u_mid, code, fp, work):
     """Drift-implicit (backward) Euler step of the inertial model, Newton in ``v``."""
     kc, m, F0, F1, v1, vs = fp[FP_KC], fp[FP_M], fp[FP_F0], fp[FP_F1], fp[FP_V1], fp[FP_VS]
@@ -218,14 +218,14 @@ def step_inertial_implicit(x, v, t, h, dW, u_mid, code, fp, work):
     return dx, dv, 0.0, 0.0, 0.0, refine, OK, False
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def slaved_velocity(x, u, code, fp):
     """Velocity at which friction balances spring and lattice force at ``x``."""
     L, _ = _lattice(x, fp)
     return fric_inv(code, fp[FP_KC] * (u - x) - L, fp[FP_F0], fp[FP_F1], fp[FP_V1], fp[FP_VS])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _od_drift(x, u_mid, code, fp):
     kc, F0, F1, v1, vs, sig = fp[FP_KC], fp[FP_F0], fp[FP_F1], fp[FP_V1], fp[FP_VS], fp[FP_SIG]
     L, lk = _lattice(x, fp)
@@ -237,7 +237,7 @@ def _od_drift(x, u_mid, code, fp):
     return Vs, cs, K, S
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def step_overdamped_exp(x, v, t, h, dW, u_mid, code, fp, work):
     """Exponential Euler step of the overdamped model (``v`` is not a state)."""
     Vs, cs, K, S = _od_drift(x, u_mid, code, fp)
@@ -257,7 +257,7 @@ def step_overdamped_exp(x, v, t, h, dW, u_mid, code, fp, work):
     return dx, 0.0, r, 0.0, 0.0, refine, OK, frozen
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def step_overdamped_euler(x, v, t, h, dW, u_mid, code, fp, work):
     """Euler-Maruyama step of the overdamped model."""
     Vs, cs, K, S = _od_drift(x, u_mid, code, fp)

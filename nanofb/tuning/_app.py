@@ -48,7 +48,8 @@ class GainTuner:
     controller : str, optional
         Controller of the runs (default ``"analysis"``).
     sim_t_end : float, optional
-        Duration of the noise-free run [s].
+        Duration of the noise-free run [s] (default 0.3 s: the fast transient, and short enough
+        to re-run on every change; a diverging path costs the simulator far more steps).
     live_sim : bool, optional
         Re-run the noise-free run on every change (else only on demand).
     ensemble_paths, ensemble_t_end : optional
@@ -71,8 +72,8 @@ class GainTuner:
     """
 
     def __init__(self, design: Design | str = "paper-uncertain", *, grid: RegionGrid | None = None,
-                 controller: str = "analysis", sim_t_end: float = 1.0, live_sim: bool = True,
-                 ensemble_paths: int = 8, ensemble_t_end: float = 1.0, save_path: str = "tuned-design.toml",
+                 controller: str = "analysis", sim_t_end: float = 0.3, live_sim: bool = True,
+                 ensemble_paths: int = 8, ensemble_t_end: float = 0.5, save_path: str = "tuned-design.toml",
                  progress: bool = True):
         import ipywidgets as w
 
