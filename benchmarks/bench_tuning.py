@@ -30,8 +30,8 @@ def _changes(tuner):
     kx = itertools.cycle([3.0, 8.0, 20.0, 60.0])
     ki = itertools.cycle([0.3, 3.0, 30.0, 300.0])
     T = itertools.cycle([0.02, 0.05, 0.2, 0.1])
-    g = itertools.cycle([0.5, 2.0, 4.0, 1.0])
-    dk = itertools.cycle([0.05, 0.15, 0.1])
+    g = (1.0 + 0.01 * i for i in itertools.count(1))  # new values: the region cache must miss
+    dk = (0.1 + 0.001 * i for i in itertools.count(1))
 
     def make(repeats: int) -> list:
         out = []
@@ -70,7 +70,7 @@ def run(repeats: int, grid_n: int) -> dict:
     # warm every code path once (lambdify caches, numba kernels, fonts)
     for _, action in changes(1):
         action()
-    short_sim(tuner.design, t_end=1.0)
+    short_sim(tuner.design, t_end=tuner.sim_t_end)
 
     rows: dict[str, list[dict]] = {}
     for label, action in changes(repeats):
@@ -82,9 +82,9 @@ def run(repeats: int, grid_n: int) -> dict:
     sims = []
     for _ in range(repeats):
         t = time.perf_counter()
-        short_sim(tuner.design, t_end=1.0)
+        short_sim(tuner.design, t_end=tuner.sim_t_end)
         sims.append(time.perf_counter() - t)
-    return {"cold_start_s": cold, "rows": rows, "sim_s": sims, "grid_n": grid_n,
+    return {"cold_start_s": cold, "rows": rows, "sim_s": sims, "sim_t_end": tuner.sim_t_end, "grid_n": grid_n,
             "redraws": tuner.region_view.redraws, "blits": tuner.region_view.blits}
 
 
@@ -114,7 +114,8 @@ def main() -> int:
     h, m = statistics.median(hit), statistics.median(miss)
     print(f"region panel: cache hit (blit) {h * 1e3:.1f} ms, miss (recompute + redraw) {m * 1e3:.1f} ms, "
           f"ratio {m / h:.0f}x ({res['blits']} blits, {res['redraws']} redraws)")
-    print(f"noise-free run (1 s, not an analysis part): median {statistics.median(res['sim_s']):.3f} s")
+    print(f"noise-free run ({res['sim_t_end']:g} s of motion, not an analysis part): "
+          f"median {statistics.median(res['sim_s']):.3f} s")
     verdict = "within" if worst_all < BUDGET_S else "OVER"
     print(f"worst analysis update {worst_all:.3f} s: {verdict} the {BUDGET_S:g} s budget")
     return 0

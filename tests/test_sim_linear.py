@@ -23,7 +23,7 @@ import pytest
 from scipy.linalg import solve_continuous_lyapunov
 
 from nanofb import PRESETS
-from nanofb.sim import StepControl, simulate
+from nanofb.sim import simulate
 
 K_I = 27.0  # places the overdamped closed-loop poles at a double root -9 1/s
 T_END, WINDOW, N_PATHS, TS = 3.0, (1.0, 3.0), 200, 1e-4

@@ -87,3 +87,17 @@ def test_live_sim_follows_the_sliders():
     first = t.sim.error.copy()
     t.sliders["k_x"].value = 50.0
     assert "sim" in t.timings and not np.array_equal(first, t.sim.error)
+
+
+def test_set_design_accepts_a_design_outside_the_presets():
+    from dataclasses import replace
+
+    t = GainTuner("paper-feedback", grid=RegionGrid(n=5), live_sim=False, progress=False)
+    mine = replace(PRESETS["paper-feedback"], name="mine").with_gains(k_x=12.0)
+    t.set_design(mine)
+    assert t.preset.value == "mine" and "mine" in t.preset.options
+    assert t.design == mine and t.sliders["k_x"].value == 12.0
+    t.preset.value = "paper-feedback"
+    assert t.design == PRESETS["paper-feedback"]
+    t.preset.value = "mine"
+    assert t.design == mine

@@ -56,7 +56,7 @@ from ._steps import (
 __all__ = ["simulate", "default_dt"]
 
 #: Base steps per kernel call above which paths are integrated in parallel.
-_PARALLEL_MIN_STEPS = 2000
+_PARALLEL_MIN_STEPS = 200
 
 
 def _multiple(value: float, unit: float, key: str, what: str) -> int:

@@ -118,7 +118,7 @@ class StepControl:
     stiff: float = 5.0
     noise_lin: float = 0.5
     n_sigma: float = 3.0
-    lat_noise: float = 0.1
+    lat_noise: float = 0.5
     secant: bool = True
     v_max: float = 1e11
     x_max: float = 1e9

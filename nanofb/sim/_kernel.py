@@ -27,14 +27,21 @@ solution of stochastic differential equations", SIAM J. Appl. Math. 57 (1997).
 from __future__ import annotations
 
 import math
+import os
 
-import numpy as np
-from numba import njit, prange
+# The GNU OpenMP runtime behind numba's default threading layer otherwise
+# stalls each parallel launch by ~8 ms on a loaded machine; waiting threads
+# that sleep keep a launch at ~30 us. Set before the runtime loads (first
+# parallel call); an explicit user setting wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from ._friction import PAPER
-from ._ou2 import WORK_LEN
-from ._rng import node_key, normal, seed_key
-from ._steps import (
+import numpy as np  # noqa: E402
+from numba import njit, prange  # noqa: E402
+
+from ._friction import PAPER  # noqa: E402
+from ._ou2 import WORK_LEN  # noqa: E402
+from ._rng import node_key, normal, seed_key  # noqa: E402
+from ._steps import (  # noqa: E402
     FAIL_DIVERGED,
     FAIL_NONFINITE,
     FAIL_VNONPOS,

@@ -33,6 +33,17 @@ _V_MEANING = {
 }
 
 
+def _engine() -> str:
+    """netCDF4 engine available here: h5netcdf needs h5py, netcdf4 needs netCDF4-python."""
+    import importlib.util
+
+    if importlib.util.find_spec("h5py") is not None:
+        return "h5netcdf"
+    if importlib.util.find_spec("netCDF4") is not None:
+        return "netcdf4"
+    raise RuntimeError("writing netCDF needs h5py (for h5netcdf) or netCDF4; install one of them")
+
+
 def _attr(value: Any) -> Any:
     if isinstance(value, bool):
         return int(value)
@@ -218,13 +229,13 @@ class SimResult:
 
     # ------------------------------------------------------------ output
     def to_netcdf(self, path) -> None:
-        """Write the Dataset to a netCDF4 file (h5netcdf engine)."""
-        self.ds.to_netcdf(path, engine="h5netcdf")
+        """Write the Dataset to a netCDF4 file (h5netcdf with h5py, else netCDF4-python)."""
+        self.ds.to_netcdf(path, engine=_engine())
 
     @classmethod
     def from_netcdf(cls, path) -> SimResult:
         """Read a result written by :meth:`to_netcdf`."""
-        with xr.open_dataset(path, engine="h5netcdf") as ds:
+        with xr.open_dataset(path, engine=_engine()) as ds:
             return cls(ds.load())
 
     def plot(self, *, n_show: int = 5, si: bool = False) -> SimPlot:

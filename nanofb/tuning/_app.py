@@ -170,6 +170,10 @@ class GainTuner:
         self._base = base
         self._muted = True
         try:
+            if base.name not in self._bases or self._bases[base.name] != base:
+                self._bases[base.name] = base
+                self.preset.options = list(self._bases)
+            self.preset.value = base.name
             for name, s in self.sliders.items():
                 v = getattr(base.controller, name)
                 lo, hi = slider_bounds(SLIDERS[name], v)
@@ -184,7 +188,8 @@ class GainTuner:
         self.refresh()
 
     def _on_preset(self, change: dict) -> None:
-        self.set_design(self._bases[change["new"]])
+        if not self._muted:
+            self.set_design(self._bases[change["new"]])
 
     def _on_change(self, _change: dict) -> None:
         if not self._muted:

@@ -77,8 +77,8 @@ class PoleMap:
     def title(self) -> str:
         """Axes title: the slowest nominal pole and the overall verdict."""
         slow = self.slowest
-        verdict = "stable" if self.stable else "UNSTABLE"
-        return f"poles ({verdict}): slowest nominal {slow.real:.3g}{slow.imag:+.3g}j /s"
+        verdict = "all stable" if self.stable else "UNSTABLE"
+        return f"poles shown {verdict}; slowest nominal {slow.real:.3g}{slow.imag:+.3g}j /s"
 
     def plot(self, ax: Any = None, *, span: tuple[int, int] | None = None) -> Any:
         """Poles in the complex plane on symmetric-log axes; returns a :class:`~nanofb.plot.PlotHandle`.
@@ -121,7 +121,7 @@ class PoleMap:
         ax.set_xscale("symlog", linthresh=lin)
         ax.set_yscale("symlog", linthresh=lin)
         step = max(1, math.ceil((hi - lo) / 4))
-        decades = [10.0**k for k in range(lo, hi + 1, step)]
+        decades = [10.0**k for k in range(hi, lo, -step)][::-1]  # none at 10**lo: it would crowd 0
         ticks = [-d for d in reversed(decades)] + [0.0] + decades
         labels = [f"{'-' if t < 0 else ''}1e{round(math.log10(abs(t)))}" if t else "0" for t in ticks]
         ax.set_xticks(ticks, labels, fontsize=7)

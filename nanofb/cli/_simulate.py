@@ -1,0 +1,112 @@
+"""``nanofb simulate``: run an ensemble and write it to netCDF."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+from . import UsageError, load_design_arg
+
+__all__ = ["register", "run"]
+
+
+def _positive(kind):
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a {kind.__name__}, got {text!r}") from None
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+        return value
+
+    return parse
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not 0 <= value < 2**63:
+        raise argparse.ArgumentTypeError(f"must be in [0, 2**63), got {text!r}")
+    return value
+
+
+def register(subparsers) -> None:
+    """Add the ``simulate`` subcommand."""
+    p = subparsers.add_parser(
+        "simulate",
+        help="simulate an ensemble of the nonlinear SDE with the sampled-data controller",
+        description="Integrate the paper's Ito SDE (true plant = nominal + uncertainty) under a "
+        "sampled-data controller and write the ensemble to netCDF.",
+    )
+    p.add_argument("design", help="design TOML file or preset:NAME")
+    p.add_argument("--controller", default="paper", help="open-loop, paper, paper-zoh, analysis, ideal")
+    p.add_argument("--paths", type=_positive(int), default=20, help="number of paths (default 20)")
+    p.add_argument("--t-end", type=_positive(float), default=20.0, help="duration [s] (default 20)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed (default 0)")
+    p.add_argument("--dt", type=_positive(float), default=None, help="base step [s] (default: automatic)")
+    p.add_argument("--Ts", type=_positive(float), default=None, help="controller period [s] (default T/100)")
+    p.add_argument("--save-every", type=_positive(float), default=None, help="output interval [s]")
+    p.add_argument("--model", default="inertial", help="inertial or overdamped")
+    p.add_argument("--friction", default="smooth", help="smooth, paper or linear")
+    p.add_argument("--scheme", default="exponential", help="exponential, euler or implicit")
+    p.add_argument("--window", type=float, nargs=2, metavar=("T0", "T1"), default=None,
+                   help="stationary window [s] (default: second half)")
+    p.add_argument("-o", "--output", default=None, help="netCDF file to write")
+    p.add_argument("--json", action="store_true", help="print one JSON object with the summary")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the subcommand; returns the exit code."""
+    from ..sim import CONTROLLERS, FRICTION_LAWS, INTEGRATORS, MODELS, simulate
+
+    choices = ((args.controller, CONTROLLERS, "--controller"), (args.model, MODELS, "--model"),
+               (args.friction, FRICTION_LAWS, "--friction"), (args.scheme, INTEGRATORS, "--scheme"))
+    for name, reg, flag in choices:
+        if name not in reg:
+            raise UsageError(f"{flag}: unknown {name!r}; known: {', '.join(reg)}")
+    if args.window is not None and not args.window[0] < args.window[1]:
+        raise UsageError(f"--window: T0 < T1 required, got {args.window[0]:g} {args.window[1]:g}")
+    design = load_design_arg(args.design)
+    res = simulate(
+        design,
+        controller=args.controller,
+        t_end=args.t_end,
+        n_paths=args.paths,
+        seed=args.seed,
+        dt=args.dt,
+        Ts=args.Ts,
+        save_every=args.save_every,
+        model=args.model,
+        friction=args.friction,
+        scheme=args.scheme,
+        progress=not (args.no_progress or args.json),
+    )
+    if args.output:
+        try:
+            res.to_netcdf(args.output)
+        except OSError as exc:
+            raise UsageError(f"-o: cannot write {args.output!r}: {exc.strerror or exc}") from None
+    summary = res.summary(tuple(args.window) if args.window else None)
+    if args.output:
+        summary["output"] = args.output
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        st = summary["stationary"]
+        print(f"{summary['paths']} paths, {summary['t_end_s']:g} s, status {summary['status']}, "
+              f"wall {summary['wall_time_s']:.2f} s")
+        if "error" not in st:
+            print(f"stationary {st['window_s'][0]:g}-{st['window_s'][1]:g} s: mean error "
+                  f"{st['mean_error_m']:.3e} m (se {st['mean_error_se_m']:.1e}), "
+                  f"sigma_x {st['sigma_x_m']:.3e} m")
+        else:
+            print(f"stationary statistics unavailable: {st['error']}")
+        if args.output:
+            print(f"wrote {args.output}")
+    return 0
