@@ -16,7 +16,7 @@ from nanofb.sim import (
     register_controller,
     simulate,
 )
-from nanofb.sim._controllers import nearest_roots
+from nanofb.sim._loop import nearest_roots
 
 D = PRESETS["paper-feedback"]
 

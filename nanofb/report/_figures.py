@@ -13,7 +13,18 @@ _COLORS = {"open-loop": "tab:green", "paper": "tab:blue", "analysis": "tab:orang
 
 
 def _ok_mean(res: Any, name: str) -> np.ndarray:
+    """Mean over the paths that reached t_end (callers skip ensembles without any)."""
     return res.ds[name].values[res.ok].mean(axis=0)
+
+
+def _alive(runs: dict[str, Any]) -> dict[str, Any]:
+    """Ensembles with at least one surviving path; stopped ones are reported in the legend."""
+    return {k: v for k, v in runs.items() if v.n_ok >= 1}
+
+
+def _label(name: str, res: Any) -> str:
+    n, n_ok = int(res.ds.attrs["n_paths"]), res.n_ok
+    return name if n_ok == n else f"{name} ({n - n_ok} of {n} paths stopped)"
 
 
 def _ideal(ax: Any, t: np.ndarray, y: np.ndarray) -> None:
@@ -40,7 +51,8 @@ def open_loop_figure(runs: dict[str, Any], v_star: float) -> Any:
 
     fig, axes = plt.subplots(3, 1, figsize=(7.5, 8.5), sharex=True)
     styles = ["-", "-"]
-    for (label, res), ls, color in zip(runs.items(), styles, ["tab:green", "tab:blue"], strict=False):
+    for (label, res), ls, color in zip(_alive(runs).items(), styles, ["tab:green", "tab:blue"], strict=False):
+        label = _label(label, res)
         t = res.ds["time"].values
         axes[0].plot(t, _ok_mean(res, "x"), ls, color=color, lw=1.2, label=label)
         axes[1].plot(t, _ok_mean(res, "v_avg"), ls, color=color, lw=0.8, label=label)
@@ -79,15 +91,21 @@ def feedback_figure(nominal: dict[str, Any], uncertain: dict[str, Any], v_star: 
 
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
     ax_x, ax_v, ax_f, ax_u = axes.ravel()
-    for name, res in nominal.items():
+    for name, res in _alive(nominal).items():
         t = res.ds["time"].values
         c = _COLORS.get(name, None)
+        name = _label(name, res)
         ax_x.plot(t, _ok_mean(res, "x") - v_star * t, color=c, lw=1.0, label=name)
         ax_v.plot(t, _ok_mean(res, "v_avg"), color=c, lw=0.7, label=name)
         ax_f.plot(t, _ok_mean(res, "F_p"), color=c, lw=0.7, label=name)
-    for name, res in uncertain.items():
+    for name, res in _alive(uncertain).items():
         t = res.ds["time"].values
-        ax_u.plot(t, _ok_mean(res, "x") - v_star * t, color=_COLORS.get(name), lw=1.0, label=name)
+        err = _ok_mean(res, "x") - v_star * t
+        ax_u.plot(t, err, color=_COLORS.get(name), lw=1.0, label=_label(name, res))
+    for name in set(nominal) - set(_alive(nominal)):
+        ax_x.plot([], [], color=_COLORS.get(name), label=f"{name}: every path stopped")
+    for name in set(uncertain) - set(_alive(uncertain)):
+        ax_u.plot([], [], color=_COLORS.get(name), label=f"{name}: every path stopped")
     t = next(iter(nominal.values())).ds["time"].values
     for ax in (ax_x, ax_u):
         _ideal(ax, t, np.zeros_like(t))

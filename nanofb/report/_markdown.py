@@ -118,6 +118,8 @@ def write_report(result: Any, settings: Any, analysis_md: str, weak_md: str) -> 
             f"{v.force_peak_to_peak:.3g}",
             "yes" if v.present else "no",
         ]
+        if v is not None
+        else [k, "every path stopped", "", "", ""]
         for k, v in result.extra["stick_slip"].items()
     ]
     lines += [

@@ -129,10 +129,10 @@ def reproduce(
     weak_md, weak_extra = weak_noise_section(PRESETS["weak-noise"], runner)
 
     slip = {
-        "open_smooth": stick_slip(open_runs["F_f2 = 0.25 nN"], smooth),
-        "open_sticky": stick_slip(open_runs["F_f2 = 15 nN"], sticky),
-        **{f"fb_{k}": stick_slip(v, fb) for k, v in nominal.items() if k != "open-loop"},
-        **{f"unc_{k}": stick_slip(v, unc) for k, v in uncertain.items()},
+        "open_smooth": _slip(open_runs["F_f2 = 0.25 nN"], smooth),
+        "open_sticky": _slip(open_runs["F_f2 = 15 nN"], sticky),
+        **{f"fb_{k}": _slip(v, fb) for k, v in nominal.items() if k != "open-loop"},
+        **{f"unc_{k}": _slip(v, unc) for k, v in uncertain.items()},
     }
     stats = {k: v.stationary() for k, v in nominal.items() if v.n_ok >= 2}
     stats_unc = {k: v.stationary() for k, v in uncertain.items() if v.n_ok >= 2}
@@ -159,6 +159,15 @@ def reproduce(
 
     write_report(result, settings, analysis_md, weak_md)
     return result
+
+
+def _slip(res: Any, design: Any) -> Any:
+    """Stick-slip criterion, or None when every path of the ensemble was stopped."""
+    return stick_slip(res, design) if res.n_ok >= 1 else None
+
+
+def _index(st: Any) -> str:
+    return "all paths stopped" if st is None else f"index {st.index:.3g}"
 
 
 def _rows(fb, unc, checks, slip, stats, stats_unc, settings) -> list[Row]:
@@ -235,26 +244,17 @@ def _rows(fb, unc, checks, slip, stats, stats_unc, settings) -> list[Row]:
         kr.passed,
         "the bound is negative because Delta_x > k_c + k_x",
     )
-    add(
-        "open_loop_smooth",
-        f"stick-slip index {slip['open_smooth'].index:.3g}",
-        not slip["open_smooth"].present,
-        "criterion: max windowed velocity / v* > 2 (README, validate)",
-    )
-    add(
-        "open_loop_stickslip",
-        f"stick-slip index {slip['open_sticky'].index:.3g}",
-        slip["open_sticky"].present,
-        "same criterion",
-    )
+    sm, st_ = slip["open_smooth"], slip["open_sticky"]
+    add("open_loop_smooth", f"stick-slip {_index(sm)}", None if sm is None else not sm.present,
+        "criterion: max windowed velocity / v* > 2 (nanofb/report/_metrics.py)")
+    add("open_loop_stickslip", f"stick-slip {_index(st_)}", None if st_ is None else st_.present,
+        "same criterion")
     fbp = slip["fb_paper"]
-    add(
-        "feedback_suppresses",
-        "; ".join(f"{e}: index {slip['fb_' + e].index:.3g}" for e in ESTIMATORS)
-        + f"; open loop: {slip['open_sticky'].index:.3g}",
-        (not fbp.present) and slip["open_sticky"].present,
-        "the `paper` realization is the paper's causal controller; `analysis`/`ideal` are idealizations",
-    )
+    add("feedback_suppresses",
+        "; ".join(f"{e}: {_index(slip['fb_' + e])}" for e in ESTIMATORS) + f"; open loop: {_index(st_)}",
+        None if fbp is None or st_ is None else (not fbp.present) and st_.present,
+        "the `paper` realization is the paper's causal controller; `analysis`/`ideal` are idealizations; "
+        "stopped paths are flagged in the Runs table")
     ur = stats_unc.get("paper")
     if ur is None:
         add("robust_tracking", "no surviving paths", False, "the uncertain ensemble diverged")
@@ -263,8 +263,8 @@ def _rows(fb, unc, checks, slip, stats, stats_unc, settings) -> list[Row]:
         add(
             "robust_tracking",
             f"mean error {err:.3g} +- {ur['mean_error_se_nm']:.2g} nm, "
-            f"stick-slip index {slip['unc_paper'].index:.3g}",
-            abs(err) < a / 4 and not slip["unc_paper"].present,
+            f"stick-slip {_index(slip['unc_paper'])}",
+            abs(err) < a / 4 and slip["unc_paper"] is not None and not slip["unc_paper"].present,
             "reproduced if |E(x) - x*| < a/4 in the stationary window and no stick-slip",
         )
     add(
@@ -284,11 +284,10 @@ def _conclusions(rows, checks, slip, weak) -> list[str]:
         "Open loop: stick-slip for F_f2 = 15 nN and smooth sliding for 0.25 nN are "
         f"{'confirmed' if both else 'NOT both confirmed'} by the simulator."
     )
-    out.append(
-        f"Feedback with the paper's causal estimator: stick-slip "
-        f"{'suppressed' if not slip['fb_paper'].present else 'NOT suppressed'} "
-        f"(index {slip['fb_paper'].index:.3g} vs {slip['open_sticky'].index:.3g} open loop)."
-    )
+    fbp = slip["fb_paper"]
+    state = "not evaluated" if fbp is None else ("suppressed" if not fbp.present else "NOT suppressed")
+    out.append(f"Feedback with the paper's causal estimator: stick-slip {state} "
+               f"({_index(fbp)} vs {_index(slip['open_sticky'])} open loop).")
     out.append(
         "The paper's own example violates its weak-noise velocity condition and, with its stated "
         "uncertainties, its bound Delta_x < k_c + k_x; its robustness claim is not covered by its theory."
