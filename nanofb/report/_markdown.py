@@ -116,10 +116,11 @@ def write_report(result: Any, settings: Any, analysis_md: str, weak_md: str) -> 
             f"{v.index:.3g}",
             f"{v.stuck_fraction:.2f}",
             f"{v.force_peak_to_peak:.3g}",
-            "yes" if v.present else "no",
+            f"{v.noise_floor:.3g}",
+            {True: "yes", False: "no", None: "undecided (noise)"}[v.present],
         ]
         if v is not None
-        else [k, "every path stopped", "", "", ""]
+        else [k, "every path stopped", "", "", "", ""]
         for k, v in result.extra["stick_slip"].items()
     ]
     lines += [
@@ -128,7 +129,8 @@ def write_report(result: Any, settings: Any, analysis_md: str, weak_md: str) -> 
         "lattice period exceeds 2 v*.",
         "",
         md_table(
-            ["run", "max windowed velocity / v*", "stuck fraction", "F_p peak-to-peak [nN]", "stick-slip"],
+            ["run", "max windowed velocity / v*", "stuck fraction", "F_p peak-to-peak [nN]",
+             "noise floor / v*", "stick-slip"],
             slip_rows,
         ),
         "",

@@ -35,8 +35,13 @@ class StickSlip:
         Fraction of the window with ``v_w < v*/3``.
     force_peak_to_peak : float
         Peak-to-peak of the ensemble-mean pushing force [nN].
-    present : bool
-        ``index > threshold``.
+    noise_floor : float
+        Median standard error of the mean path's windowed velocity, in units
+        of ``v*`` (from the spread of the per-path windowed velocities).
+    present : bool or None
+        ``index > threshold``; ``None`` when the criterion is noise-dominated
+        (``3 * noise_floor >= threshold``): thermal jitter of the mean path
+        then exceeds the threshold by itself and the test cannot decide.
     threshold : float
     window_s : tuple of float
     """
@@ -44,7 +49,8 @@ class StickSlip:
     index: float
     stuck_fraction: float
     force_peak_to_peak: float
-    present: bool
+    noise_floor: float
+    present: bool | None
     threshold: float
     window_s: tuple[float, float]
 
@@ -82,7 +88,7 @@ def stick_slip(
         window = (0.5 * t[-1], t[-1])
     if res.n_ok < 1:
         raise ValueError("no path reached t_end: stick-slip criterion undefined")
-    xbar = _ok(res, "x").mean(axis=0)
+    xs = _ok(res, "x")
     fbar = _ok(res, "F_p").mean(axis=0)
     v_star = design.motion.v_star
     w = design.true_plant().a / (4.0 * v_star)
@@ -90,14 +96,18 @@ def stick_slip(
     grid = np.arange(t0, t1 - w, min(w / 8.0, (t1 - t0) / 64.0))
     if grid.size < 2:
         raise ValueError(f"window {window} shorter than the stick-slip window {w:g} s")
-    vw = (np.interp(grid + w, t, xbar) - np.interp(grid, t, xbar)) / w
+    per_path = np.array([(np.interp(grid + w, t, x) - np.interp(grid, t, x)) / w for x in xs])
+    vw = per_path.mean(axis=0)
+    n = per_path.shape[0]
+    floor = float(np.median(per_path.std(axis=0, ddof=1)) / np.sqrt(n) / v_star) if n >= 2 else 0.0
     sel = (t >= t0) & (t <= t1)
     index = float(vw.max() / v_star)
     return StickSlip(
         index=index,
         stuck_fraction=float(np.mean(vw < v_star / 3.0)),
         force_peak_to_peak=float(np.ptp(fbar[sel])),
-        present=bool(index > threshold),
+        noise_floor=floor,
+        present=None if 3.0 * floor >= threshold else bool(index > threshold),
         threshold=threshold,
         window_s=(float(t0), float(t1)),
     )

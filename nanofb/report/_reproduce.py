@@ -167,7 +167,15 @@ def _slip(res: Any, design: Any) -> Any:
 
 
 def _index(st: Any) -> str:
-    return "all paths stopped" if st is None else f"index {st.index:.3g}"
+    if st is None:
+        return "all paths stopped"
+    if st.present is None:
+        return f"index {st.index:.3g}, noise-dominated (noise floor {st.noise_floor:.3g} v*)"
+    return f"index {st.index:.3g}"
+
+
+def _absent(st: Any) -> bool | None:
+    return None if st is None or st.present is None else not st.present
 
 
 def _rows(fb, unc, checks, slip, stats, stats_unc, settings) -> list[Row]:
@@ -245,14 +253,14 @@ def _rows(fb, unc, checks, slip, stats, stats_unc, settings) -> list[Row]:
         "the bound is negative because Delta_x > k_c + k_x",
     )
     sm, st_ = slip["open_smooth"], slip["open_sticky"]
-    add("open_loop_smooth", f"stick-slip {_index(sm)}", None if sm is None else not sm.present,
+    add("open_loop_smooth", f"stick-slip {_index(sm)}", _absent(sm),
         "criterion: max windowed velocity / v* > 2 (nanofb/report/_metrics.py)")
-    add("open_loop_stickslip", f"stick-slip {_index(st_)}", None if st_ is None else st_.present,
+    add("open_loop_stickslip", f"stick-slip {_index(st_)}", None if _absent(st_) is None else st_.present,
         "same criterion")
     fbp = slip["fb_paper"]
     add("feedback_suppresses",
         "; ".join(f"{e}: {_index(slip['fb_' + e])}" for e in ESTIMATORS) + f"; open loop: {_index(st_)}",
-        None if fbp is None or st_ is None else (not fbp.present) and st_.present,
+        None if _absent(fbp) is None or _absent(st_) is None else (not fbp.present) and st_.present,
         "the `paper` realization is the paper's causal controller; `analysis`/`ideal` are idealizations; "
         "stopped paths are flagged in the Runs table")
     ur = stats_unc.get("paper")
@@ -264,7 +272,7 @@ def _rows(fb, unc, checks, slip, stats, stats_unc, settings) -> list[Row]:
             "robust_tracking",
             f"mean error {err:.3g} +- {ur['mean_error_se_nm']:.2g} nm, "
             f"stick-slip {_index(slip['unc_paper'])}",
-            abs(err) < a / 4 and slip["unc_paper"] is not None and not slip["unc_paper"].present,
+            abs(err) < a / 4 and bool(_absent(slip["unc_paper"])),
             "reproduced if |E(x) - x*| < a/4 in the stationary window and no stick-slip",
         )
     add(
@@ -285,7 +293,8 @@ def _conclusions(rows, checks, slip, weak) -> list[str]:
         f"{'confirmed' if both else 'NOT both confirmed'} by the simulator."
     )
     fbp = slip["fb_paper"]
-    state = "not evaluated" if fbp is None else ("suppressed" if not fbp.present else "NOT suppressed")
+    absent = _absent(fbp)
+    state = "undecided" if absent is None else ("suppressed" if absent else "NOT suppressed")
     out.append(f"Feedback with the paper's causal estimator: stick-slip {state} "
                f"({_index(fbp)} vs {_index(slip['open_sticky'])} open loop).")
     out.append(

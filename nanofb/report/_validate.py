@@ -190,11 +190,12 @@ def validate_design(
         conds.append(
             _cond(
                 f"no_stick_slip{tag}",
-                not slip.present,
+                slip.present is False,
                 slip.index,
                 STICK_SLIP_THRESHOLD,
                 "1",
-                "max windowed velocity / v* (quarter lattice period window)",
+                "max windowed velocity / v* (quarter lattice period window); fails when "
+                f"noise-dominated (noise floor {slip.noise_floor:.3g} v*)",
             )
         )
     check = CheckResult(
