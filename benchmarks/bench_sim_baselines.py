@@ -73,10 +73,11 @@ def diffrax_run(design, *, t_end, dt, n_paths, seed, out_every, solver="Euler"):
     levy = dfx.SpaceTimeLevyArea if solver == "ShARK" else dfx.BrownianIncrement
 
     def one(key):
-        bm = dfx.VirtualBrownianTree(0.0, t_end, tol=dt / 4, shape=(1,), key=key, levy_area=levy)
+        # fixed steps: the unsafe (non-revisiting) Brownian path is the fast choice
+        bm = dfx.UnsafeBrownianPath(shape=(1,), key=key, levy_area=levy)
         terms = dfx.MultiTerm(dfx.ODETerm(drift), dfx.ControlTerm(diffusion, bm))
         sol = dfx.diffeqsolve(terms, solver_obj, 0.0, t_end, dt, jnp.array([0.0, design.v0]),
-                              saveat=dfx.SaveAt(ts=ts), max_steps=int(t_end / dt) + 10)
+                              saveat=dfx.SaveAt(ts=ts), max_steps=int(t_end / dt) + 10, adjoint=dfx.ForwardMode())
         return sol.ys[:, 0]
 
     keys = jax.random.split(jax.random.PRNGKey(seed), n_paths)

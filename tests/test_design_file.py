@@ -85,7 +85,8 @@ def test_non_finite_and_out_of_range():
 
 
 def test_both_sqrt_and_plain():
-    msg = _err(GOOD.replace('sqrt_D_xi = "0.1 nN*s**0.5"', 'sqrt_D_xi = "0.1 nN*s**0.5"\nD_xi = "0.01 nN**2*s"'))
+    both = 'sqrt_D_xi = "0.1 nN*s**0.5"\nD_xi = "0.01 nN**2*s"'
+    msg = _err(GOOD.replace('sqrt_D_xi = "0.1 nN*s**0.5"', both))
     assert "either sqrt_D_xi or D_xi" in msg
 
 

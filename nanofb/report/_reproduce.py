@@ -79,7 +79,12 @@ def _cond_rows(res: Any) -> dict[str, Any]:
 
 
 def reproduce(
-    *, out: str | Path = "nanofb-report", quick: bool = False, seed: int = 0, progress: bool = True
+    *,
+    out: str | Path = "nanofb-report",
+    quick: bool = False,
+    seed: int = 0,
+    progress: bool = True,
+    settings: RunSettings | None = None,
 ) -> Reproduction:
     """Reproduce the paper on its built-in presets and write ``out/report.md`` with PNG figures.
 
@@ -93,6 +98,8 @@ def reproduce(
         Seed of every ensemble.
     progress : bool
         Show progress bars.
+    settings : RunSettings or None
+        Ensemble sizes; overrides ``quick``, ``seed`` and ``progress``.
 
     Returns
     -------
@@ -101,7 +108,8 @@ def reproduce(
     t_start = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    settings = RunSettings.for_mode(quick=quick, seed=seed, progress=progress)
+    if settings is None:
+        settings = RunSettings.for_mode(quick=quick, seed=seed, progress=progress)
     runner = Runner(settings)
     fb, unc = PRESETS["paper-feedback"], PRESETS["paper-uncertain"]
     smooth, sticky = PRESETS["paper-open-loop-smooth"], PRESETS["paper-open-loop-stickslip"]
