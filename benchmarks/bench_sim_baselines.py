@@ -14,8 +14,17 @@ import numpy as np
 
 def plant_constants(design) -> dict:
     p = design.true_plant()
-    return dict(k=p.k_c, m=p.m, F0=p.F_f0, F1=p.F_f1, F2=p.F_f2, a=p.a, sig=math.sqrt(p.D_xi),
-                vr=2.0 * p.v_1 * math.exp(-p.F_f0 / p.F_f1), vs=design.motion.v_star)
+    return dict(
+        k=p.k_c,
+        m=p.m,
+        F0=p.F_f0,
+        F1=p.F_f1,
+        F2=p.F_f2,
+        a=p.a,
+        sig=math.sqrt(p.D_xi),
+        vr=2.0 * p.v_1 * math.exp(-p.F_f0 / p.F_f1),
+        vs=design.motion.v_star,
+    )
 
 
 def numpy_em(design, *, t_end, dt, n_paths, seed, out_every):
@@ -76,8 +85,17 @@ def diffrax_run(design, *, t_end, dt, n_paths, seed, out_every, solver="Euler"):
         # fixed steps: the unsafe (non-revisiting) Brownian path is the fast choice
         bm = dfx.UnsafeBrownianPath(shape=(1,), key=key, levy_area=levy)
         terms = dfx.MultiTerm(dfx.ODETerm(drift), dfx.ControlTerm(diffusion, bm))
-        sol = dfx.diffeqsolve(terms, solver_obj, 0.0, t_end, dt, jnp.array([0.0, design.v0]),
-                              saveat=dfx.SaveAt(ts=ts), max_steps=int(t_end / dt) + 10, adjoint=dfx.ForwardMode())
+        sol = dfx.diffeqsolve(
+            terms,
+            solver_obj,
+            0.0,
+            t_end,
+            dt,
+            jnp.array([0.0, design.v0]),
+            saveat=dfx.SaveAt(ts=ts),
+            max_steps=int(t_end / dt) + 10,
+            adjoint=dfx.ForwardMode(),
+        )
         return sol.ys[:, 0]
 
     keys = jax.random.split(jax.random.PRNGKey(seed), n_paths)

@@ -1,0 +1,387 @@
+"""Simulator performance, side by side in one run (issue 4). Results go to docs/benchmarks.md.
+
+Sections (``--only`` selects some):
+
+``throughput``  path-steps per second of the kernel, paper noise and weak noise.
+``paper``       the paper's feedback experiment (20 paths, 20 s, paper noise, inertial)
+                at the default step: wall time, and the error of sigma_x and of the mean
+                tracking error against a 4x finer run on the same Brownian path; the
+                1000-path time from the measured throughput; the weak-noise experiment.
+``wp``          work-precision on the paper-noise open loop: exponential, implicit and
+                Euler kernels, a vectorized numpy Euler-Maruyama and diffrax (if
+                installed), errors of sigma_x and of the mean tracking error against a
+                fine reference, versus wall time; ratios at equal accuracy; a plot.
+``ivp``         deterministic stick-slip: Radau (scipy) against the kernel at matched
+                accuracy.
+
+Run: ``python benchmarks/bench_sim.py [--only paper wp] [--quick]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import replace
+
+os.environ.setdefault("NANOFB_NO_PROGRESS", "1")
+os.environ.setdefault("MPLBACKEND", "Agg")
+sys.path.insert(0, os.path.dirname(__file__))
+
+import numpy as np  # noqa: E402
+
+from nanofb import PRESETS, Initial  # noqa: E402
+from nanofb.sim import StepControl, simulate  # noqa: E402
+from nanofb.sim._ensemble import default_dt  # noqa: E402
+
+PN = PRESETS["paper-feedback"]
+WN = PRESETS["weak-noise"]
+OUT = {}
+
+
+def _timed(fn):
+    t0 = time.perf_counter()
+    r = fn()
+    return r, time.perf_counter() - t0
+
+
+def throughput(quick: bool) -> None:
+    simulate(PN, controller="paper", t_end=1e-3, n_paths=2, progress=False)  # load/compile
+    rows = []
+    for name, d, ctrl, T, P in (
+        ("paper noise, paper controller", PN, "paper", 0.02 if quick else 0.1, 20),
+        ("paper noise, 1000 paths", PN, "paper", 0.002 if quick else 0.01, 1000),
+        ("weak noise, paper controller", WN, "paper", 2.0 if quick else 5.0, 20),
+    ):
+        r, w = _timed(
+            lambda d=d, ctrl=ctrl, T=T, P=P: simulate(
+                d, controller=ctrl, t_end=T, n_paths=P, seed=1, progress=False
+            )
+        )
+        steps = float(r.ds.steps.sum() + r.ds.splits.sum())
+        rows.append(
+            {
+                "case": name,
+                "paths": P,
+                "t_end_s": T,
+                "dt_s": r.ds.attrs["dt"],
+                "wall_s": w,
+                "path_steps_per_s": steps / w,
+                "accepted_steps_per_path_per_sim_s": float(r.ds.steps.mean()) / T,
+            }
+        )
+        print(f"[throughput] {name}: {steps / w:.3g} path-steps/s ({w:.2f} s wall)")
+    OUT["throughput"] = rows
+
+
+def paper(quick: bool) -> None:
+    dt = default_dt(PN, 1e-3)
+    T = 2.0 if quick else 20.0
+    simulate(PN, controller="paper", t_end=1e-3, n_paths=2, progress=False)
+    r, w = _timed(
+        lambda: simulate(PN, controller="paper", t_end=T, n_paths=20, seed=1, progress=False, save_every=0.01)
+    )
+    st = r.stationary()
+    res = {
+        "dt_s": dt,
+        "t_end_s": T,
+        "wall_s": w,
+        "status": r.status_counts(),
+        "stationary": {
+            k: st[k]
+            for k in (
+                "window_s",
+                "mean_error_nm",
+                "mean_error_se_nm",
+                "sigma_x_nm",
+                "sigma_x_se_nm",
+                "sigma_v_nm_per_s",
+            )
+        },
+    }
+    print(f"[paper] 20 paths x {T:g} s at dt = {dt:.3g} s: {w:.1f} s wall, sigma_x {st['sigma_x_nm']:.2f} nm")
+    # accuracy: the same Brownian path at dt and dt/4
+    Tc = 0.2 if quick else 1.0
+    kw = dict(
+        controller="paper", t_end=Tc, n_paths=20, seed=2, progress=False, brownian_dt=dt, save_every=1e-3
+    )
+    a = simulate(PN, dt=dt, **kw).stationary((Tc / 4, Tc))
+    b = simulate(PN, dt=dt / 4, **kw).stationary((Tc / 4, Tc))
+    res["vs_4x_finer"] = {
+        "horizon_s": Tc,
+        "sigma_x_rel_err": abs(a["sigma_x_nm"] / b["sigma_x_nm"] - 1),
+        "mean_error_abs_err_nm": abs(a["mean_error_nm"] - b["mean_error_nm"]),
+        "sigma_x_nm": b["sigma_x_nm"],
+        "mean_error_se_nm": b["mean_error_se_nm"],
+    }
+    print(
+        f"[paper] vs dt/4: sigma_x rel err {res['vs_4x_finer']['sigma_x_rel_err']:.2%}, mean error diff "
+        f"{res['vs_4x_finer']['mean_error_abs_err_nm']:.3f} nm (se {b['mean_error_se_nm']:.3f})"
+    )
+    # 1000 paths: measured over a short horizon, scaled to 20 s
+    Ts_ = 0.005 if quick else 0.02
+    r1, w1 = _timed(lambda: simulate(PN, controller="paper", t_end=Ts_, n_paths=1000, seed=3, progress=False))
+    res["1000_paths_20s_estimate_s"] = w1 * 20.0 / Ts_
+    print(f"[paper] 1000 paths x 20 s: {res['1000_paths_20s_estimate_s']:.0f} s (from {Ts_:g} s)")
+    # the weak-noise experiment, the regime the paper's analysis assumes
+    rw, ww = _timed(lambda: simulate(WN, controller="paper", t_end=T, n_paths=20, seed=1, progress=False))
+    rk, wk = _timed(
+        lambda: simulate(
+            WN,
+            controller="paper",
+            t_end=2.0 if quick else 20.0,
+            n_paths=1000,
+            seed=1,
+            progress=False,
+            save_every=0.1,
+        )
+    )
+    res["weak_noise"] = {
+        "dt_s": rw.ds.attrs["dt"],
+        "wall_20_paths_s": ww,
+        "wall_1000_paths_s": wk,
+        "t_end_s": T,
+        "sigma_x_nm": rw.stationary()["sigma_x_nm"],
+    }
+    print(f"[paper] weak noise: 20 paths {ww:.1f} s, 1000 paths {wk:.1f} s")
+    OUT["paper"] = res
+
+
+def _stats(x, t, vs, window):
+    sel = (t >= window[0]) & (t <= window[1])
+    e = x[:, sel] - vs * t[None, sel]
+    return float(np.sqrt(e.var(axis=0, ddof=1).mean())), float(e.mean())
+
+
+def wp(quick: bool) -> None:
+    from bench_sim_baselines import diffrax_available, diffrax_run, numpy_em
+
+    T, out_dt, P = (0.0064, 6.4e-5, 8) if quick else (0.0256, 6.4e-5, 16)
+    window = (T / 4, T)
+    t = np.arange(int(round(T / out_dt)) + 1) * out_dt
+    vs = PN.motion.v_star
+    ref = simulate(
+        PN,
+        controller="open-loop",
+        t_end=T,
+        n_paths=4 * P,
+        seed=100,
+        dt=2.5e-7,
+        Ts=out_dt,
+        save_every=out_dt,
+        progress=False,
+        step=StepControl(max_level=0),
+    )
+    s_ref, m_ref = _stats(ref.ds.x.values, t, vs, window)
+    rows = []
+
+    def add(method, dt, x, wall):
+        s, mval = _stats(x, t, vs, window)
+        ok = bool(np.all(np.isfinite(x)))
+        rows.append(
+            {
+                "method": method,
+                "dt_s": dt,
+                "wall_s": wall,
+                "ok": ok,
+                "sigma_x_rel_err": abs(s / s_ref - 1) if ok else None,
+                "mean_err_abs_nm": abs(mval - m_ref) if ok else None,
+            }
+        )
+        print(
+            f"[wp] {method:22s} dt {dt:.2e}: wall {wall:7.2f} s, sigma_x err "
+            f"{rows[-1]['sigma_x_rel_err'] if ok else float('nan'):.3%}"
+        )
+
+    for scheme, dts in (
+        ("exponential", [1.6e-5, 8e-6, 4e-6, 2e-6, 1e-6, 5e-7]),
+        ("implicit", [1e-6, 2.5e-7, 6.25e-8]),
+        ("euler", [6.25e-8, 1.5625e-8]),
+    ):
+        simulate(
+            PN,
+            controller="open-loop",
+            t_end=out_dt,
+            n_paths=2,
+            dt=dts[-1],
+            Ts=out_dt,
+            progress=False,
+            scheme=scheme,
+        )
+        for dt in dts:
+            r, w = _timed(
+                lambda dt=dt, scheme=scheme: simulate(
+                    PN,
+                    controller="open-loop",
+                    t_end=T,
+                    n_paths=P,
+                    seed=7,
+                    dt=dt,
+                    Ts=out_dt,
+                    save_every=out_dt,
+                    progress=False,
+                    scheme=scheme,
+                    step=StepControl(max_level=0),
+                )
+            )
+            x = r.ds.x.values if r.success else np.full((P, t.size), np.nan)
+            add(f"kernel {scheme}", dt, x, w)
+    for dt in [2e-8] if quick else [4e-8, 2e-8]:
+        x, w = _timed(lambda dt=dt: numpy_em(PN, t_end=T, dt=dt, n_paths=P, seed=7, out_every=out_dt))
+        add("numpy Euler-Maruyama", dt, x, w)
+    if diffrax_available():
+        for solver, dts in (("Euler", [4e-8, 2e-8]), ("Heun", [2e-7, 1e-7, 5e-8]), ("ShARK", [2e-7, 1e-7])):
+            for dt in dts:
+                run, keys = diffrax_run(
+                    PN, t_end=T, dt=dt, n_paths=P, seed=7, out_every=out_dt, solver=solver
+                )
+                np.asarray(run(keys))  # compile
+                x, w = _timed(lambda run=run, keys=keys: np.asarray(run(keys)))
+                add(f"diffrax {solver}", dt, x, w)
+    OUT["wp"] = {
+        "T_s": T,
+        "paths": P,
+        "reference": {"dt_s": 2.5e-7, "paths": 4 * P, "sigma_x_nm": s_ref, "mean_err_nm": m_ref},
+        "rows": rows,
+    }
+    _plot_wp(rows)
+
+
+def _plot_wp(rows):
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    methods = sorted({r["method"] for r in rows})
+    for mth in methods:
+        rr = [r for r in rows if r["method"] == mth and r["ok"]]
+        if not rr:
+            continue
+        w = [r["wall_s"] for r in rr]
+        axes[0].loglog(w, [max(r["sigma_x_rel_err"], 1e-4) for r in rr], "o-", label=mth)
+        axes[1].loglog(w, [max(r["mean_err_abs_nm"], 1e-3) for r in rr], "o-", label=mth)
+    axes[0].set_ylabel("relative error of sigma_x")
+    axes[1].set_ylabel("error of mean tracking error [nm]")
+    for ax in axes:
+        ax.set_xlabel("wall time [s]")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize="small")
+    fig.suptitle(
+        "paper noise, open loop, 16 paths x 25.6 ms (errors floor at the reference's sampling error)"
+    )
+    fig.tight_layout()
+    path = os.path.join(os.path.dirname(__file__), "..", "docs", "img", "bench_sim_work_precision.png")
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    fig.savefig(path, dpi=110)
+    print(f"[wp] wrote {path}")
+
+
+def ivp(quick: bool) -> None:
+    from scipy.integrate import solve_ivp
+
+    p = replace(PN.plant, D_xi=0.0, D_eta=0.0)
+    vr = 2 * p.v_1 * math.exp(-p.F_f0 / p.F_f1)
+    x0 = -22.0
+    d = replace(
+        PRESETS["paper-open-loop-stickslip"],
+        plant=p,
+        initial=Initial(x0=x0, v0=float(vr * math.sinh(-x0 / p.F_f1))),
+    )
+    T, dto = 0.3, 1e-4
+    tt = np.linspace(0, T, int(round(T / dto)) + 1)
+
+    def rhs(t, y):
+        f = (
+            p.k_c * (3.0 * t - y[0])
+            - p.F_f1 * np.arcsinh(y[1] / vr)
+            - p.F_f2 * np.sin(2 * np.pi * y[0] / p.a)
+        )
+        return [y[1], f / p.m]
+
+    def jac(t, y):
+        return [
+            [0, 1],
+            [
+                (-p.k_c - p.F_f2 * 2 * np.pi / p.a * np.cos(2 * np.pi * y[0] / p.a)) / p.m,
+                -p.F_f1 / np.sqrt(y[1] ** 2 + vr * vr) / p.m,
+            ],
+        ]
+
+    rows = []
+
+    def metrics(x):
+        F = 3.0 * tt - x
+        h = len(tt) // 2
+        F_ref = 3.0 * tt - ref.y[0]
+        vm = (x[-1] - x[h]) / (tt[-1] - tt[h])
+        vref = (ref.y[0][-1] - ref.y[0][h]) / (tt[-1] - tt[h])
+        slips = np.where(np.diff(F) < -0.1)[0]
+        slips_ref = np.where(np.diff(F_ref) < -0.1)[0]
+        dslip = (
+            int(np.max(np.abs(slips - slips_ref))) if len(slips) == len(slips_ref) else f"{len(slips)} slips"
+        )
+        return {
+            "force_extrema_err_nN": float(
+                max(abs(F.max() - F_ref.max()), abs(F[h:].min() - F_ref[h:].min()))
+            ),
+            "mean_velocity_rel_err": float(abs(vm / vref - 1)),
+            "slip_time_err_outputs": dslip,
+        }
+
+    ref = solve_ivp(
+        rhs, (0, T), [x0, d.v0], method="Radau", rtol=1e-11, atol=[1e-13, 1e-10], jac=jac, t_eval=tt
+    )
+    for rtol in [1e-8] if quick else [1e-6, 1e-7, 1e-8, 1e-9]:
+        s, w = _timed(
+            lambda rtol=rtol: solve_ivp(
+                rhs,
+                (0, T),
+                [x0, d.v0],
+                method="Radau",
+                rtol=rtol,
+                atol=[rtol * 1e-3, rtol],
+                jac=jac,
+                t_eval=tt,
+            )
+        )
+        rows.append({"method": "scipy Radau", "rtol": rtol, "wall_s": w, **metrics(s.y[0])})
+    simulate(d, controller="open-loop", t_end=dto, n_paths=1, Ts=dto, progress=False)
+    for tol in (1e-2, 3e-3, 1e-3, 3e-4, 1e-4):
+        r, w = _timed(
+            lambda tol=tol: simulate(
+                d,
+                controller="open-loop",
+                t_end=T,
+                n_paths=1,
+                Ts=dto,
+                save_every=dto,
+                progress=False,
+                step=StepControl(tol_x=tol, tol_v=2 * tol),
+            )
+        )
+        rows.append({"method": "kernel exponential", "tol_x": tol, "wall_s": w, **metrics(r.ds.x.values[0])})
+    for row in rows:
+        print(f"[ivp] {row}")
+    OUT["ivp"] = rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", nargs="*", default=["throughput", "paper", "wp", "ivp"])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--json", default=None, help="write all results to this file")
+    args = ap.parse_args()
+    import numba
+
+    OUT["machine"] = {"cpus": os.cpu_count(), "numba_threads": numba.get_num_threads()}
+    for name in args.only:
+        globals()[name](args.quick)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(OUT, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
