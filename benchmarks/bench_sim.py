@@ -157,50 +157,26 @@ def _stats(x, t, vs, window):
 
 
 def wp(quick: bool) -> None:
+    """Work-precision by each method's own step halving on a fixed Brownian path.
+
+    Independent runs of different codes cannot share noise, and their sampling
+    error (~2 % on sigma_x here) would hide the discretization error. So each
+    method's bias at step h is measured against its own finest run on the same
+    Brownian path (kernel: ``brownian_dt``; numpy: increments summed from the
+    finest step; diffrax: ``VirtualBrownianTree``), and the finest runs of all
+    methods are checked to agree within sampling error. diffrax wall times are
+    those of ``UnsafeBrownianPath`` at the same step (the tree only serves the
+    accuracy measurement).
+    """
     from bench_sim_baselines import diffrax_available, diffrax_run, numpy_em
 
     T, out_dt, P = (0.0064, 6.4e-5, 8) if quick else (0.0256, 6.4e-5, 16)
     window = (T / 4, T)
     t = np.arange(int(round(T / out_dt)) + 1) * out_dt
     vs = PN.motion.v_star
-    ref = simulate(
-        PN,
-        controller="open-loop",
-        t_end=T,
-        n_paths=4 * P,
-        seed=100,
-        dt=2.5e-7,
-        Ts=out_dt,
-        save_every=out_dt,
-        progress=False,
-        step=StepControl(max_level=0),
-    )
-    s_ref, m_ref = _stats(ref.ds.x.values, t, vs, window)
-    rows = []
+    methods = {}
 
-    def add(method, dt, x, wall):
-        s, mval = _stats(x, t, vs, window)
-        ok = bool(np.all(np.isfinite(x)))
-        rows.append(
-            {
-                "method": method,
-                "dt_s": dt,
-                "wall_s": wall,
-                "ok": ok,
-                "sigma_x_rel_err": abs(s / s_ref - 1) if ok else None,
-                "mean_err_abs_nm": abs(mval - m_ref) if ok else None,
-            }
-        )
-        print(
-            f"[wp] {method:22s} dt {dt:.2e}: wall {wall:7.2f} s, sigma_x err "
-            f"{rows[-1]['sigma_x_rel_err'] if ok else float('nan'):.3%}"
-        )
-
-    for scheme, dts in (
-        ("exponential", [1.6e-5, 8e-6, 4e-6, 2e-6, 1e-6, 5e-7]),
-        ("implicit", [1e-6, 2.5e-7, 6.25e-8]),
-        ("euler", [6.25e-8, 1.5625e-8]),
-    ):
+    def kernel(scheme, dts):
         simulate(
             PN,
             controller="open-loop",
@@ -211,9 +187,10 @@ def wp(quick: bool) -> None:
             progress=False,
             scheme=scheme,
         )
+        runs = []
         for dt in dts:
             r, w = _timed(
-                lambda dt=dt, scheme=scheme: simulate(
+                lambda dt=dt: simulate(
                     PN,
                     controller="open-loop",
                     t_end=T,
@@ -225,28 +202,89 @@ def wp(quick: bool) -> None:
                     progress=False,
                     scheme=scheme,
                     step=StepControl(max_level=0),
+                    brownian_dt=dts[0],
                 )
             )
-            x = r.ds.x.values if r.success else np.full((P, t.size), np.nan)
-            add(f"kernel {scheme}", dt, x, w)
-    for dt in [2e-8] if quick else [4e-8, 2e-8]:
-        x, w = _timed(lambda dt=dt: numpy_em(PN, t_end=T, dt=dt, n_paths=P, seed=7, out_every=out_dt))
-        add("numpy Euler-Maruyama", dt, x, w)
+            runs.append((dt, r.ds.x.values if r.success else None, w))
+        methods[f"kernel {scheme}"] = runs
+
+    kernel("exponential", [1.6e-5, 8e-6, 4e-6, 2e-6, 1e-6, 5e-7, 2.5e-7])
+    kernel("implicit", [1e-6, 5e-7, 2.5e-7, 1.25e-7, 6.25e-8, 3.125e-8])
+    kernel("euler", [6.25e-8, 3.125e-8, 1.5625e-8, 7.8125e-9])
+    em = []
+    for dt in [8e-8, 4e-8, 2e-8]:
+        x, w = _timed(
+            lambda dt=dt: numpy_em(PN, t_end=T, dt=dt, n_paths=P, seed=7, out_every=out_dt, fine_dt=2e-8)
+        )
+        em.append((dt, x, w))
+    methods["numpy Euler-Maruyama"] = em
     if diffrax_available():
-        for solver, dts in (("Euler", [4e-8, 2e-8]), ("Heun", [2e-7, 1e-7, 5e-8]), ("ShARK", [2e-7, 1e-7])):
+        for solver, dts in (("Heun", [4e-7, 2e-7, 1e-7, 5e-8]), ("ShARK", [4e-7, 2e-7, 1e-7])):
+            runs = []
             for dt in dts:
                 run, keys = diffrax_run(
                     PN, t_end=T, dt=dt, n_paths=P, seed=7, out_every=out_dt, solver=solver
                 )
-                np.asarray(run(keys))  # compile
-                x, w = _timed(lambda run=run, keys=keys: np.asarray(run(keys)))
-                add(f"diffrax {solver}", dt, x, w)
+                np.asarray(run(keys))
+                _, w = _timed(lambda run=run, keys=keys: np.asarray(run(keys)))
+                run_t, keys_t = diffrax_run(
+                    PN,
+                    t_end=T,
+                    dt=dt,
+                    n_paths=P,
+                    seed=7,
+                    out_every=out_dt,
+                    solver=solver,
+                    tree_tol=dts[-1] / 4,
+                )
+                runs.append((dt, np.asarray(run_t(keys_t)), w))
+            methods[f"diffrax {solver}"] = runs
+        for dt in [4e-8, 2e-8]:  # Euler-Maruyama again: timed only (its bias is the numpy one)
+            run, keys = diffrax_run(PN, t_end=T, dt=dt, n_paths=P, seed=7, out_every=out_dt, solver="Euler")
+            np.asarray(run(keys))
+            _, w = _timed(lambda run=run, keys=keys: np.asarray(run(keys)))
+            OUT.setdefault("diffrax_euler_timing", []).append({"dt_s": dt, "wall_s": w})
+    rows, finest = [], {}
+    for name, runs in methods.items():
+        ref = runs[-1][1]
+        if ref is None:
+            continue
+        s_ref, m_ref = _stats(ref, t, vs, window)
+        finest[name] = {"dt_s": runs[-1][0], "sigma_x_nm": s_ref, "mean_err_nm": m_ref}
+        for dt, x, w in runs[:-1]:
+            ok = x is not None and bool(np.all(np.isfinite(x)))
+            s, mval = _stats(x, t, vs, window) if ok else (np.nan, np.nan)
+            rows.append(
+                {
+                    "method": name,
+                    "dt_s": dt,
+                    "wall_s": w,
+                    "ok": ok,
+                    "sigma_x_rel_err": abs(s / s_ref - 1) if ok else None,
+                    "mean_err_abs_nm": abs(mval - m_ref) if ok else None,
+                }
+            )
+            print(
+                f"[wp] {name:22s} dt {dt:.2e}: wall {w:7.2f} s, sigma_x bias "
+                f"{rows[-1]['sigma_x_rel_err'] if ok else float('nan'):.3%}"
+            )
+    ratios = {}
+    for target in (0.05, 0.02, 0.01):
+        tw = {}
+        for name in methods:
+            rr = sorted([r for r in rows if r["method"] == name and r["ok"]], key=lambda r: r["wall_s"])
+            hit = [r["wall_s"] for r in rr if r["sigma_x_rel_err"] <= target]
+            tw[name] = hit[0] if hit else None
+        base = tw.get("kernel exponential")
+        ratios[f"{target:.0%}"] = {k: (v / base if (v and base) else None) for k, v in tw.items()}
     OUT["wp"] = {
         "T_s": T,
         "paths": P,
-        "reference": {"dt_s": 2.5e-7, "paths": 4 * P, "sigma_x_nm": s_ref, "mean_err_nm": m_ref},
+        "finest": finest,
         "rows": rows,
+        "time_ratio_at_equal_sigma_x_error": ratios,
     }
+    print(json.dumps(ratios, indent=1))
     _plot_wp(rows)
 
 
@@ -333,7 +371,7 @@ def ivp(quick: bool) -> None:
     ref = solve_ivp(
         rhs, (0, T), [x0, d.v0], method="Radau", rtol=1e-11, atol=[1e-13, 1e-10], jac=jac, t_eval=tt
     )
-    for rtol in [1e-8] if quick else [1e-6, 1e-7, 1e-8, 1e-9]:
+    for rtol in [1e-8] if quick else [1e-4, 1e-5, 1e-6, 1e-7, 1e-8]:
         s, w = _timed(
             lambda rtol=rtol: solve_ivp(
                 rhs,

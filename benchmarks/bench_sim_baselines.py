@@ -27,10 +27,15 @@ def plant_constants(design) -> dict:
     )
 
 
-def numpy_em(design, *, t_end, dt, n_paths, seed, out_every):
-    """Straightforward vectorized Euler-Maruyama over paths (numpy, one Python loop over steps)."""
+def numpy_em(design, *, t_end, dt, n_paths, seed, out_every, fine_dt=None):
+    """Straightforward vectorized Euler-Maruyama over paths (numpy, one Python loop over steps).
+
+    With ``fine_dt`` the Brownian increments are drawn at ``fine_dt`` and summed,
+    so that runs with different ``dt`` follow the same Brownian path.
+    """
     c = plant_constants(design)
     rng = np.random.default_rng(seed)
+    sub = 1 if fine_dt is None else int(round(dt / fine_dt))
     n = int(round(t_end / dt))
     stride = int(round(out_every / dt))
     x = np.zeros(n_paths)
@@ -42,7 +47,12 @@ def numpy_em(design, *, t_end, dt, n_paths, seed, out_every):
         t = i * dt
         f = c["k"] * (c["vs"] * t - x) - c["F1"] * np.arcsinh(v / c["vr"]) - c["F2"] * np.sin(two_pi_a * x)
         x = x + dt * v
-        v = v + dt * f / c["m"] + sq * rng.standard_normal(n_paths)
+        z = (
+            rng.standard_normal((sub, n_paths)).sum(axis=0) / math.sqrt(sub)
+            if sub > 1
+            else rng.standard_normal(n_paths)
+        )
+        v = v + dt * f / c["m"] + sq * z
         if (i + 1) % stride == 0:
             out.append(x.copy())
     return np.array(out).T
@@ -57,8 +67,13 @@ def diffrax_available() -> bool:
     return True
 
 
-def diffrax_run(design, *, t_end, dt, n_paths, seed, out_every, solver="Euler"):
-    """diffrax (JAX on CPU, float64) with a fixed step and a VirtualBrownianTree, vmapped over paths."""
+def diffrax_run(design, *, t_end, dt, n_paths, seed, out_every, solver="Euler", tree_tol=None):
+    """diffrax (JAX on CPU, float64) with a fixed step, vmapped over paths.
+
+    ``tree_tol=None``: ``UnsafeBrownianPath`` (fastest, for timing); otherwise a
+    ``VirtualBrownianTree`` of that tolerance, which gives the same Brownian
+    path for every ``dt`` (for measuring the bias by step halving).
+    """
     import jax
 
     jax.config.update("jax_enable_x64", True)
@@ -82,8 +97,10 @@ def diffrax_run(design, *, t_end, dt, n_paths, seed, out_every, solver="Euler"):
     levy = dfx.SpaceTimeLevyArea if solver == "ShARK" else dfx.BrownianIncrement
 
     def one(key):
-        # fixed steps: the unsafe (non-revisiting) Brownian path is the fast choice
-        bm = dfx.UnsafeBrownianPath(shape=(1,), key=key, levy_area=levy)
+        if tree_tol is None:
+            bm = dfx.UnsafeBrownianPath(shape=(1,), key=key, levy_area=levy)
+        else:
+            bm = dfx.VirtualBrownianTree(0.0, t_end, tol=tree_tol, shape=(1,), key=key, levy_area=levy)
         terms = dfx.MultiTerm(dfx.ODETerm(drift), dfx.ControlTerm(diffusion, bm))
         sol = dfx.diffeqsolve(
             terms,

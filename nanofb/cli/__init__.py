@@ -72,6 +72,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def write_output(path: str, text: str, flag: str) -> None:
+    """Write ``text`` to the file named by option ``flag``; an OS error becomes a UsageError."""
+    try:
+        with open(path, "w", encoding="utf-8") as fh:
+            fh.write(text)
+    except OSError as exc:
+        raise UsageError(f"{flag}: cannot write {path!r} ({exc.strerror})") from None
+
+
 def load_design_arg(path: str):
     """Load a design from a file path or ``preset:NAME`` (raises DesignError)."""
     from .._design_file import load_design

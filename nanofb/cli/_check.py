@@ -9,7 +9,7 @@ import argparse
 import math
 import sys
 
-from . import UsageError, load_design_arg
+from . import UsageError, load_design_arg, write_output
 
 __all__ = ["register", "run"]
 
@@ -48,11 +48,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--travel: must be >= 0, got {args.travel!r}")
     result = check_design(design, margin=args.margin, travel=travel)
     if args.junit:
-        try:
-            with open(args.junit, "w", encoding="utf-8") as fh:
-                fh.write(result.to_junit_xml())
-        except OSError as exc:
-            raise UsageError(f"--junit: cannot write {args.junit!r} ({exc.strerror})") from None
+        write_output(args.junit, result.to_junit_xml(), "--junit")
     if args.json:
         sys.stdout.write(result.to_json() + "\n")
     else:

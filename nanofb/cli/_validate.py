@@ -10,7 +10,7 @@ import json
 import math
 import sys
 
-from . import UsageError, load_design_arg
+from . import UsageError, load_design_arg, write_output
 
 __all__ = ["register", "run"]
 
@@ -65,11 +65,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not (args.no_progress or args.json),
     )
     if args.junit:
-        try:
-            with open(args.junit, "w", encoding="utf-8") as fh:
-                fh.write(res.check.to_junit_xml())
-        except OSError as exc:
-            raise UsageError(f"--junit: cannot write {args.junit!r} ({exc.strerror})") from None
+        write_output(args.junit, res.check.to_junit_xml(), "--junit")
     if args.json:
         sys.stdout.write(json.dumps(res.to_dict(), allow_nan=False, default=float) + "\n")
     else:

@@ -186,33 +186,79 @@ def step_inertial_euler(x, v, t, h, dW, u_mid, code, fp, work):
 
 
 @njit(cache=True, error_model="numpy")
+def _implicit_residual(y, x, v, h, noise, u_mid, code, fp):
+    kc, m = fp[FP_KC], fp[FP_M]
+    L, lk = _lattice(x + h * y, fp)
+    Fy, cy, _ = fric(code, y, fp[FP_F0], fp[FP_F1], fp[FP_V1], fp[FP_VS])
+    G = m * (y - v) - h * (kc * (u_mid - x - h * y) - L - Fy) - noise
+    return G, m + h * (kc * h + lk * h + cy), cy
+
+
+@njit(cache=True, error_model="numpy")
 def step_inertial_implicit(x, v, t, h, dW, u_mid, code, fp, work):
-    """Drift-implicit (backward) Euler step of the inertial model, Newton in ``v``."""
-    kc, m, F0, F1, v1, vs = fp[FP_KC], fp[FP_M], fp[FP_F0], fp[FP_F1], fp[FP_V1], fp[FP_VS]
-    noise = fp[FP_SIG] * dW
-    y = v
+    """Drift-implicit (backward) Euler step of the inertial model.
+
+    ``v' `` solves ``m (v' - v) = h F(x + h v', v') + sqrt(D) dW``; the scalar
+    equation is bracketed and solved by Newton steps kept inside the bracket
+    (bisection otherwise). A root not found stops the path (``newton-failed``).
+    """
+    m = fp[FP_M]
     vfl = fp[FP_VFLOOR]
-    conv = False
-    for _ in range(100):
-        L, lk = _lattice(x + h * y, fp)
-        Fy, cy, _ = fric(code, y, F0, F1, v1, vs)
-        G = m * (y - v) - h * (kc * (u_mid - x - h * y) - L - Fy) - noise
-        dG = m + h * (kc * h + lk * h + cy)
-        if dG <= 0.0:
+    noise = fp[FP_SIG] * dW
+    y = v if not (code == PAPER and v <= 0.0) else vfl
+    G, dG, cy = _implicit_residual(y, x, v, h, noise, u_mid, code, fp)
+    # bracket the root: G increases with y wherever m + h^2 (k_c + L') > 0
+    lo, hi = y, y
+    glo, ghi = G, G
+    step = abs(G) / max(dG, m) + 1e-12 * (abs(v) + vfl)
+    found = G == 0.0
+    for _ in range(200):
+        if found or (glo < 0.0 < ghi):
             break
-        yn = y - G / dG
-        if code == PAPER and yn <= 0.0:
-            yn = 0.1 * y
-        if abs(yn - y) <= 1e-13 * (abs(yn) + 1e-3 * vfl):
+        if G > 0.0:
+            lo = lo - step
+            if code == PAPER and lo <= 0.0:
+                lo = 0.5 * (hi if hi > 0.0 else y)
+            glo = _implicit_residual(lo, x, v, h, noise, u_mid, code, fp)[0]
+            if glo > 0.0:
+                hi, ghi = lo, glo
+        else:
+            hi = hi + step
+            ghi = _implicit_residual(hi, x, v, h, noise, u_mid, code, fp)[0]
+            if ghi < 0.0:
+                lo, glo = hi, ghi
+        step *= 2.0
+    conv = found
+    if not found and glo < 0.0 < ghi:
+        y = 0.5 * (lo + hi)
+        gprev = math.inf
+        for _ in range(400):
+            G, dG, cy = _implicit_residual(y, x, v, h, noise, u_mid, code, fp)
+            if G == 0.0:
+                conv = True
+                break
+            if G < 0.0:
+                lo = y
+            else:
+                hi = y
+            if hi - lo <= 4e-16 * max(abs(lo), abs(hi)) + 1e-300:
+                conv = True
+                break
+            # Newton while it halves |G|, bisection otherwise (steep friction near v = 0)
+            yn = y - G / dG if dG > 0.0 else 0.5 * (lo + hi)
+            if not lo < yn < hi or abs(G) > 0.5 * gprev:
+                yn = 0.5 * (lo + hi)
+            gprev = abs(G)
+            if abs(yn - y) <= 1e-13 * (abs(yn) + 1e-6 * vfl):
+                y = yn
+                conv = True
+                break
             y = yn
-            conv = True
-            break
-        y = yn
     if not conv:
         return 0.0, 0.0, 0.0, 0.0, 0.0, False, FAIL_NEWTON, False
+    _, _, cy = _implicit_residual(y, x, v, h, noise, u_mid, code, fp)
     dx = h * y
     dv = y - v
-    _, cy, _ = fric(code, y, F0, F1, v1, vs)
     qv = fp[FP_SIG] / (m + h * cy)
     refine = _criteria(v, dx, dv, v, h * qv, qv, h, fp)
     return dx, dv, 0.0, 0.0, 0.0, refine, OK, False
