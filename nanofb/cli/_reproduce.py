@@ -17,14 +17,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--quick", action="store_true", help="fewer paths and shorter runs (under a minute)")
     p.add_argument("--seed", type=int, default=0, help="seed of every ensemble (default 0)")
+    p.add_argument("--paths", type=int, default=None, help="paths per ensemble (default 20, quick 6)")
+    p.add_argument("--t-end", type=float, default=None,
+                   help="duration of each run [s] (default 5, quick 3; the paper's runs last 20)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..report import reproduce
+    from dataclasses import replace
 
-    res = reproduce(out=args.out, quick=args.quick, seed=args.seed, progress=not args.no_progress)
+    from ..report import RunSettings, reproduce
+
+    settings = RunSettings.for_mode(quick=args.quick, seed=args.seed, progress=not args.no_progress)
+    if args.paths is not None:
+        settings = replace(settings, n_paths=args.paths)
+    if args.t_end is not None:
+        settings = replace(settings, t_end=args.t_end)
+    res = reproduce(out=args.out, quick=args.quick, settings=settings)
     counts: dict[str, int] = {}
     for r in res.rows:
         counts[r.verdict] = counts.get(r.verdict, 0) + 1

@@ -31,7 +31,7 @@ class RunSettings:
     """
 
     n_paths: int = 20
-    t_end: float = 20.0
+    t_end: float = 5.0
     seed: int = 0
     save_every: float | None = None
     progress: bool = True
@@ -46,7 +46,14 @@ class RunSettings:
 
     @classmethod
     def for_mode(cls, *, quick: bool, seed: int = 0, progress: bool = True) -> RunSettings:
-        """Default (20 paths, 20 s, the paper's experiment) or quick (6 paths, 3 s)."""
+        """Default (the paper's 20 paths, 5 s each) or quick (6 paths, 3 s).
+
+        The paper's runs last 20 s; at the converged step of the paper's noise
+        level that takes about 10 minutes on 2 cores, so the default stops at
+        5 s (60 lattice periods; note the integrator's time constant
+        ``(k_c+k_x)/k_I`` = 6 s is longer, so the slow integral mode has not
+        settled) and ``--t-end 20`` reproduces the full duration.
+        """
         if quick:
             return cls(n_paths=6, t_end=3.0, seed=seed, progress=progress)
         return cls(seed=seed, progress=progress)
