@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 
 from nanofb import PRESETS, DesignError
-from nanofb.sim import SimPlot, SimResult, StepControl, simulate
-from nanofb.sim import _ensemble
+from nanofb.sim import SimPlot, SimResult, StepControl, _ensemble, simulate
 
 WN = PRESETS["weak-noise"]
 PN = PRESETS["paper-feedback"]
@@ -22,13 +21,15 @@ def small():
 
 def test_dataset_structure(small):
     ds = small.ds
-    for name, unit in (("x", "nm"), ("v", "nm/s"), ("v_avg", "nm/s"), ("u", "nm"), ("xhat", "nm"), ("F_p", "nN")):
+    units = (("x", "nm"), ("v", "nm/s"), ("v_avg", "nm/s"), ("u", "nm"), ("xhat", "nm"), ("F_p", "nN"))
+    for name, unit in units:
         assert ds[name].dims == ("path", "time") and ds[name].attrs["units"] == unit
     assert ds.x_star.dims == ("time",)
     np.testing.assert_allclose(ds.x_star.values, WN.motion.v_star * ds.time.values)
     for name in ("status", "status_code", "failure_time", "steps", "splits", "unresolved", "loop_roots_max"):
         assert ds[name].dims == ("path",)
-    assert ds.time.attrs["units"] == "s" and ds.time.values[0] == 0 and ds.time.values[-1] == pytest.approx(0.2)
+    assert ds.time.attrs["units"] == "s" and ds.time.values[0] == 0
+    assert ds.time.values[-1] == pytest.approx(0.2)
     for key in ("controller", "model", "friction", "scheme", "dt", "Ts", "seed", "v_meaning", "step_tol_x"):
         assert key in ds.attrs
     assert small.success and small.status_counts() == {"ok": 3}

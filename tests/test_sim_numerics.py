@@ -82,7 +82,8 @@ def _reference(h, K, c, m):
 
 M = 5e-11
 _CASES = [(h, K, c) for h in (1e-12, 1e-8, 1e-6, 1e-5, 1e-3)
-          for c in (0.0, 1e-9, 1e-7, 1e-5, 1e-3, 1 / 3, 1e4) for K in (-376.0, -1.0, 0.0, 1e-9, 1.0, 6.0, 378.0)]
+          for c in (0.0, 1e-9, 1e-7, 1e-5, 1e-3, 1 / 3, 1e4)
+          for K in (-376.0, -1.0, 0.0, 1e-9, 1.0, 6.0, 378.0)]
 _CASES += [(h, 1.0, 2 * math.sqrt(M) * (1 + s * r)) for h in (1e-7, 1e-5, 1e-3)
            for r in (0.0, 1e-14, 1e-8, 1e-6, 1e-3, 0.1, 1.0) for s in (1, -1)]
 
