@@ -177,16 +177,17 @@ def wp(quick: bool) -> None:
     methods = {}
 
     def kernel(scheme, dts):
-        simulate(
-            PN,
-            controller="open-loop",
-            t_end=out_dt,
-            n_paths=2,
-            dt=dts[-1],
-            Ts=out_dt,
-            progress=False,
-            scheme=scheme,
-        )
+        for dt in (dts[0], dts[-1]):  # load both the serial and the parallel kernel before timing
+            simulate(
+                PN,
+                controller="open-loop",
+                t_end=out_dt,
+                n_paths=P,
+                dt=dt,
+                Ts=out_dt,
+                progress=False,
+                scheme=scheme,
+            )
         runs = []
         for dt in dts:
             r, w = _timed(
@@ -306,9 +307,7 @@ def _plot_wp(rows):
         ax.set_xlabel("wall time [s]")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize="small")
-    fig.suptitle(
-        "paper noise, open loop, 16 paths x 25.6 ms (errors floor at the reference's sampling error)"
-    )
+    fig.suptitle("paper noise, open loop, 16 paths x 25.6 ms: bias against each method's own finest step")
     fig.tight_layout()
     path = os.path.join(os.path.dirname(__file__), "..", "docs", "img", "bench_sim_work_precision.png")
     os.makedirs(os.path.dirname(path), exist_ok=True)

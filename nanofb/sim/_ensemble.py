@@ -5,11 +5,12 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections.abc import Callable
 
 import numpy as np
 
 from .._params import Design, DesignError
-from ._controllers import CONTROLLERS, Measurement, PaperEstimator, SampledController
+from ._controllers import CONTROLLERS, Controller, Measurement, PaperEstimator, SampledController
 from ._friction import FRICTION_LAWS
 from ._integrators import INTEGRATORS, MODELS, StepControl
 from ._kernel import (
@@ -103,7 +104,7 @@ def _progress_enabled(progress: bool) -> bool:
 def simulate(
     design: Design,
     *,
-    controller: str = "paper",
+    controller: str | Callable[..., Controller] = "paper",
     t_end: float = 20.0,
     n_paths: int = 20,
     seed: int = 0,
@@ -124,8 +125,9 @@ def simulate(
     design : Design
         Plant (the true plant ``design.true_plant()`` is integrated), motion,
         controller gains, uncertainty and initial state.
-    controller : str
-        A key of :data:`CONTROLLERS` (``open-loop``, ``paper``, ``analysis``, ``ideal``).
+    controller : str or callable
+        A key of :data:`CONTROLLERS` (``open-loop``, ``paper``, ``paper-zoh``,
+        ``analysis``, ``ideal``), or a factory ``f(design, *, Ts, n_paths) -> Controller``.
     t_end : float
         Duration [s], a multiple of ``Ts``.
     n_paths : int
@@ -162,7 +164,10 @@ def simulate(
     """
     if not isinstance(design, Design):
         raise TypeError(f"design must be a Design, got {type(design).__name__}")
-    factory = _pick(CONTROLLERS, controller, "controller")
+    if callable(controller):  # a factory (or Controller class) instead of a registry name
+        factory, controller = controller, getattr(controller, "__name__", type(controller).__name__)
+    else:
+        factory = _pick(CONTROLLERS, controller, "controller")
     law = _pick(FRICTION_LAWS, friction, "friction")
     sch = _pick(INTEGRATORS, scheme, "scheme")
     model_code = _pick(MODELS, model, "model")
