@@ -43,6 +43,7 @@ UNITS: dict[str, str] = {
     "k_x": "nN/nm",
     "k_I": "nN/(nm*s)",
     "T": "s",
+    "Ts": "s",
     "gamma_ft": "1/s",
     # uncertainty
     "Dk_c": "nN/nm",
@@ -211,19 +212,34 @@ class Controller:
         Filter window [s], > 0.
     gamma_ft : float
         Filter damping rate [1/s], >= 0.
+    Ts : float or None
+        Controller sample period [s] (zero-order hold), ``T / n`` for an integer
+        ``n``; ``None`` (default) means ``T / 100``. The paper's analysis is in
+        continuous time and gives no value; see :attr:`sample_period`.
     """
 
     k_x: float
     k_I: float
     T: float
     gamma_ft: float
+    Ts: float | None = None
 
     def __post_init__(self) -> None:
-        _check(
-            self,
-            "controller",
-            {"k_x": "nonnegative", "k_I": "nonnegative", "T": "positive", "gamma_ft": "nonnegative"},
-        )
+        rules = {"k_x": "nonnegative", "k_I": "nonnegative", "T": "positive", "gamma_ft": "nonnegative"}
+        if self.Ts is not None:
+            rules["Ts"] = "positive"
+        _check(self, "controller", rules)
+        if self.Ts is not None:
+            n = self.T / self.Ts
+            if n < 1 - 1e-9 or abs(n - round(n)) > 1e-6 * n:
+                raise DesignError(
+                    "controller.Ts", f"T = {self.T:g} s must be an integer multiple of Ts = {self.Ts:g} s"
+                )
+
+    @property
+    def sample_period(self) -> float:
+        """The sample period [s]: ``Ts``, or ``T / 100`` when it is not set."""
+        return self.Ts if self.Ts is not None else self.T / 100.0
 
 
 @dataclass(frozen=True)
@@ -324,11 +340,12 @@ class Design:
         out.update(asdict(self.plant))
         out.update(asdict(self.motion))
         out.update(asdict(self.controller))
+        out["Ts"] = self.controller.sample_period
         out.update(asdict(self.uncertainty or Uncertainty()))
         return out
 
     def with_gains(self, **gains: float) -> Design:
-        """Copy with controller fields replaced (``k_x``, ``k_I``, ``T``, ``gamma_ft``)."""
+        """Copy with controller fields replaced (``k_x``, ``k_I``, ``T``, ``gamma_ft``, ``Ts``)."""
         return replace(self, controller=replace(self.controller, **gains))
 
     def nominal(self) -> Design:

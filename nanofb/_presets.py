@@ -11,6 +11,8 @@ Where the paper is silent nanofb chooses, and says so here:
   ``nN s**-1/2``, a unit typo: ``D_xi`` has units of force**2 x time).
 * initial state x(0) = 0, v(0) = v*, xhat(0) = x(0).
 * ``Dv_1`` and ``Dphi`` are not given: 0.
+* The controller sample period ``Ts`` is not given (the analysis is in continuous
+  time): ``T/100`` = 1 ms, except ``weak-noise-fast`` (``T/2000``).
 * The open-loop sets carry the feedback gains of ``System parameters2`` so that
   they are complete designs; open-loop runs ignore them.
 """
@@ -54,6 +56,14 @@ PRESETS["weak-noise"] = replace(
     PRESETS["paper-feedback"],
     plant=replace(_plant(15.0), D_xi=2e-11),
     name="weak-noise",
+)
+# ... and sampled fast enough (Ts = T/2000) that the held lattice feed-forward stays
+# small against F_f1 (`sampled_lattice_feedforward`, docs/conditions.md): the regime
+# in which the paper's continuous-time linear analysis describes the simulation.
+PRESETS["weak-noise-fast"] = replace(
+    PRESETS["weak-noise"],
+    controller=replace(_GAINS, Ts=5e-5),
+    name="weak-noise-fast",
 )
 
 

@@ -93,3 +93,15 @@ def test_both_sqrt_and_plain():
 def test_missing_file(tmp_path):
     with pytest.raises(DesignError, match="cannot read"):
         load_design(tmp_path / "nope.toml")
+
+
+def test_sample_period_key():
+    text = GOOD.replace('T = "0.1 s"', 'T = "0.1 s"\nTs = "100 us"')
+    d = loads_design(text)
+    assert d.controller.Ts == pytest.approx(1e-4) and d.controller.sample_period == pytest.approx(1e-4)
+    assert loads_design(design_to_toml(d)) == d
+    assert loads_design(GOOD).controller.sample_period == pytest.approx(0.1 / 100)
+    with pytest.raises(DesignError, match=r"controller\.Ts.*integer multiple"):
+        loads_design(GOOD.replace('T = "0.1 s"', 'T = "0.1 s"\nTs = "0.3 ms"'))
+    with pytest.raises(DesignError, match=r"controller\.Ts.*> 0"):
+        loads_design(GOOD.replace('T = "0.1 s"', 'T = "0.1 s"\nTs = "-1 ms"'))

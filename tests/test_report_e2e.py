@@ -28,12 +28,28 @@ def test_report_files_and_structure(repro):
     assert "QUICK MODE" in text
     for heading in ("## Conclusions", "## The paper's numbers against nanofb's", "## Open loop",
                     "## Feedback vs open loop", "## `nanofb check` of the paper's designs",
-                    "## Stability regions", "## Weak-noise regime", "## Runs"):
+                    "## Stability regions", "## Weak-noise regime", "## Sampled-data effects", "## Runs"):
         assert heading in text, heading
     for name, path in repro.figures.items():
         assert path.exists() and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
         assert f"]({path.name})" in text, name
     assert not re.search(r"\bnan\b", text, re.IGNORECASE)  # a diverged path never reaches the report
+
+
+def test_sampled_data_numbers_are_the_librarys(repro):
+    from nanofb.analysis import settled_loop_map
+
+    fb = PRESETS["paper-feedback"]
+    extra = repro.extra["sampled_data"]
+    for g, v in extra["hot_tip"].items():
+        assert v["predicted_radius"] == settled_loop_map(fb.with_gains(k_x=g * fb.plant.k_c)).spectral_radius
+        if v["predicted_radius"] > 1:
+            assert v["status"] == {"diverged": 8}  # stopped and flagged, never a NaN in the report
+        else:
+            assert v["status"] == {"ok": 8}
+    assert extra["sampled_lattice_feedforward_ratio"] == check_design(fb)["sampled_lattice_feedforward"].ratio
+    sim = repro.extra["weak_noise"]["sim"]
+    assert set(sim) == {"weak-noise", "weak-noise-fast"}
 
 
 def test_every_claim_has_a_row_with_a_verdict(repro):

@@ -28,5 +28,7 @@ from ._robust import RobustMargin as RobustMargin
 from ._robust import robust_hurwitz_min as robust_hurwitz_min
 from ._robust import robust_margin as robust_margin
 from ._robust import uncertainty_scale_margin as uncertainty_scale_margin
+from ._sampled import SettledLoopMap as SettledLoopMap
+from ._sampled import settled_loop_map as settled_loop_map
 from ._statespace import ErrorRealization as ErrorRealization
 from ._statespace import error_realization as error_realization

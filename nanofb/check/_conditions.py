@@ -28,6 +28,7 @@ from ..symbolic import (
     numeric_function,
     paper_bounds,
     stationary_covariance,
+    zoh_lattice_force_error,
 )
 from ..symbolic._cache import disk_cached
 from ..symbolic._symbols import GAIN_KEYS
@@ -124,6 +125,9 @@ _EXPR_CONDITIONS: tuple[tuple[str, str, str, str, bool, str], ...] = (
      "Estimation error |1 - H(i 2 pi v*/a)| F_f2/k_c from the lattice compensation, small against a/(2 pi)."),
     ("measurement_noise", "<<", "nm", _DOC + "measurement-noise", False,
      "Standard deviation of xhat from the filtered force-measurement noise small against a/(2 pi)."),
+    ("sampled_lattice_feedforward", "<<", "nN", _DOC + "sampled-lattice-feedforward", False,
+     "The held lattice feed-forward drifts from the plant's lattice force by up to 2 pi F_f2 v* Ts/a "
+     "per sample; small against F_f1, so the velocity stays in the linear range of ln v."),
     ("uncertainty_delta_x", "<", "nN/nm", "Bounds of the uncertainties", True,
      "The paper's first-order stiffness loss Delta_x below k_c + k_x."),
     ("uncertainty_F_f1", "<", "nN", "Bounds of the uncertainties", True,
@@ -158,6 +162,7 @@ def _spec_exprs() -> dict[str, tuple[sp.Expr, sp.Expr]]:
         "filter_dc_gain": (estimator_static_bias(), lattice_rad),
         "filter_lattice_tracking": (estimator_lattice_error(), lattice_rad),
         "measurement_noise": (estimator_noise(), lattice_rad),
+        "sampled_lattice_feedforward": (zoh_lattice_force_error(), S["F_f1"]),
         "uncertainty_delta_x": (pb["delta_x"], first_order_stiffness()[0]),
         "uncertainty_F_f1": (sp.simplify(S["F_f1"] - pb["F_f1_min"]), S["F_f1"]),
         "kI_robust": (S["k_I"], pb["kI_max"]),
@@ -189,7 +194,7 @@ def _specs() -> dict[str, _Spec]:
 CONDITIONS: tuple[str, ...] = (
     "filtering", "weak_noise_position", "weak_noise_velocity", "kI_nominal",
     "weak_noise_position_kI", "estimator_loop_well_posed", "filter_dc_gain", "filter_lattice_tracking",
-    "measurement_noise",
+    "measurement_noise", "sampled_lattice_feedforward",
     "uncertainty_delta_x", "uncertainty_F_f1", "kI_robust",
     "uncertainty_delta_x_exact", "kI_robust_exact", "lattice_mismatch_travel",
 )

@@ -113,7 +113,7 @@ def reproduce(
     runner = Runner(settings)
     fb, unc = PRESETS["paper-feedback"], PRESETS["paper-uncertain"]
     smooth, sticky = PRESETS["paper-open-loop-smooth"], PRESETS["paper-open-loop-stickslip"]
-    checks = {d.name: check_design(d) for d in (fb, unc, PRESETS["weak-noise"])}
+    checks = {d.name: check_design(d) for d in (fb, unc, PRESETS["weak-noise"], PRESETS["weak-noise-fast"])}
     v_star = fb.motion.v_star
 
     # --- simulations -------------------------------------------------------------------
@@ -131,10 +131,12 @@ def reproduce(
         "open_loop": _figures.save(_figures.open_loop_figure(open_runs, v_star), out / "open_loop.png"),
         "feedback": _figures.save(_figures.feedback_figure(nominal, uncertain, v_star), out / "feedback.png"),
     }
+    from ._sampled_section import sampled_data_section
     from ._sections import analysis_section, weak_noise_section
 
     analysis_md, analysis_extra = analysis_section(fb, unc, out, figures)
-    weak_md, weak_extra = weak_noise_section(PRESETS["weak-noise"], runner)
+    weak_md, weak_extra = weak_noise_section((PRESETS["weak-noise"], PRESETS["weak-noise-fast"]), runner)
+    sampled_md, sampled_extra = sampled_data_section(fb, runner)
 
     slip = {
         "open_smooth": _slip(open_runs["F_f2 = 0.25 nN"], smooth),
@@ -145,7 +147,7 @@ def reproduce(
     stats = {k: v.stationary() for k, v in nominal.items() if v.n_ok >= 2}
     stats_unc = {k: v.stationary() for k, v in uncertain.items() if v.n_ok >= 2}
     rows = _rows(fb, unc, checks, slip, stats, stats_unc, settings)
-    conclusions = _conclusions(rows, checks, slip, weak_extra)
+    conclusions = _conclusions(rows, checks, slip, weak_extra) + _sampled_conclusions(sampled_extra)
     result = Reproduction(
         out=out,
         rows=rows,
@@ -161,11 +163,12 @@ def reproduce(
             "stationary_uncertain": stats_unc,
             "analysis": analysis_extra,
             "weak_noise": weak_extra,
+            "sampled_data": sampled_extra,
         },
     )
     from ._markdown import write_report
 
-    write_report(result, settings, analysis_md, weak_md)
+    write_report(result, settings, analysis_md, weak_md + "\n\n" + sampled_md)
     return result
 
 
@@ -290,6 +293,20 @@ def _rows(fb, unc, checks, slip, stats, stats_unc, settings) -> list[Row]:
         "the paper's cubic misses the factor 1/m on w_v, w_x and k_I",
     )
     return rows
+
+
+def _sampled_conclusions(extra: dict) -> list[str]:
+    hot = extra["hot_tip"]
+    paper_g = max(hot)
+    parts = [f"k_x = {g:g} k_c: predicted {v['predicted_radius']:.3g}, measured {v['measured_growth']:.3g}"
+             for g, v in hot.items() if v["measured_growth"] is not None and v["predicted_radius"] > 1]
+    return [
+        "Sampled data: position-passing estimators (`ideal`, `analysis`) diverge at the paper's noise "
+        f"because the hot tip settles within a sample and the loop map grows by k_x/k_c = "
+        f"{hot[paper_g]['predicted_radius']:.3g} per sample ({'; '.join(parts)}). The held lattice "
+        f"feed-forward drifts by {extra['sampled_lattice_feedforward_ratio']:.3g} F_f1 per sample "
+        "(`sampled_lattice_feedforward`)."
+    ]
 
 
 def _conclusions(rows, checks, slip, weak) -> list[str]:

@@ -63,11 +63,15 @@ def output_interval(design: Design, t_end: float) -> float:
     """A multiple of the default controller period ``T/100`` resolving the stick-slip window.
 
     About an eighth of ``a/(4 v*)`` (a quarter lattice period), and no finer
-    than ``t_end / 20000``.
+    than ``t_end / 20000``; the largest such multiple that divides ``t_end``.
     """
-    Ts = design.controller.T / 100.0
+    Ts = design.controller.sample_period
     target = max(design.true_plant().a / (32.0 * design.motion.v_star), t_end / 20000.0)
-    return Ts * max(1, int(target // Ts))
+    n_samples = max(1, round(t_end / Ts))
+    stride = max(1, int(target // Ts))
+    while n_samples % stride:  # the interval must divide t_end
+        stride -= 1
+    return Ts * stride
 
 
 class Runner:
@@ -83,7 +87,13 @@ class Runner:
         return self.settings.progress and not os.environ.get("NANOFB_NO_PROGRESS")
 
     def run(
-        self, design: Design, controller: str, *, n_paths: int | None = None, t_end: float | None = None
+        self,
+        design: Design,
+        controller: str,
+        *,
+        n_paths: int | None = None,
+        t_end: float | None = None,
+        save_every: float | None = None,
     ) -> Any:
         """Simulate ``design`` under ``controller`` (cached by design name and controller)."""
         from ..sim import simulate
@@ -99,7 +109,8 @@ class Runner:
             t_end=t_end,
             n_paths=s.n_paths if n_paths is None else n_paths,
             seed=s.seed,
-            save_every=s.save_every if s.save_every is not None else output_interval(design, t_end),
+            save_every=(save_every if save_every is not None
+                        else s.save_every if s.save_every is not None else output_interval(design, t_end)),
             progress=self.progress,
         )
         self._cache[key] = res

@@ -88,64 +88,82 @@ def analysis_section(fb: Design, unc: Design, out: Path, figures: dict[str, Path
     return "\n".join(md), numbers
 
 
-def weak_noise_section(design: Design, runner: Any) -> tuple[str, dict]:
+def weak_noise_section(designs: Design | tuple[Design, ...], runner: Any) -> tuple[str, dict]:
     """Linear predictions against the simulator where the weak-noise condition holds.
+
+    Parameters
+    ----------
+    designs : Design or tuple of Design
+        Weak-noise designs (``weak-noise``, ``weak-noise-fast``: the same plant, sampled at
+        ``T/100`` and ``T/2000``); the first one's conditions are quoted.
+    runner : Runner
 
     Returns
     -------
     (str, dict)
-        Markdown text and the numbers, with a one-line ``conclusion``.
+        Markdown text and the numbers (``sim[design][estimator]``), with a one-line ``conclusion``.
     """
     from ..check import check_design
 
+    designs = (designs,) if isinstance(designs, Design) else tuple(designs)
+    design = designs[0]
     lin = linear_prediction(design)
     chk = {c.name: c for c in check_design(design).conditions}
-    rows, numbers = [], {}
-    for name in WEAK_NOISE_CONTROLLERS:
-        res = runner.run(design, name)
-        if res.n_ok < 2:
-            rows.append([name, "diverged", "", "", ""])
-            continue
-        st = res.stationary()
-        ratio = st["sigma_x_nm"] / lin["sigma_x_full_nm"]
-        rel_se = st["sigma_x_se_nm"] / lin["sigma_x_full_nm"]
-        slip = stick_slip(res, design)
-        numbers[name] = {
-            "sigma_x_nm": st["sigma_x_nm"],
-            "ratio": ratio,
-            "rel_se": rel_se,
-            "mean_error_nm": st["mean_error_nm"],
-            "mean_error_se_nm": st["mean_error_se_nm"],
-            "stick_slip_index": slip.index,
-        }
-        rows.append(
-            [
-                name,
-                f"{st['sigma_x_nm']:.3g} +- {st['sigma_x_se_nm']:.2g}",
-                f"{ratio:.3f} +- {rel_se:.2g}",
-                f"{st['mean_error_nm']:.3g} +- {st['mean_error_se_nm']:.2g}",
-                f"{slip.index:.3g}",
-            ]
-        )
-    ok = [n for n, v in numbers.items() if abs(v["ratio"] - 1) <= 3 * v["rel_se"] + 0.05]
+    rows, numbers, ok = [], {}, []
+    for d in designs:
+        ff = {c.name: c for c in check_design(d).conditions}["sampled_lattice_feedforward"].ratio
+        numbers[d.name] = {}
+        label = f"{d.name} (Ts = {d.controller.sample_period:g} s, ff ratio {ff:.3g})"
+        for name in WEAK_NOISE_CONTROLLERS:
+            res = runner.run(d, name)
+            if res.n_ok < 2:
+                rows.append([label, name, "diverged", "", "", ""])
+                continue
+            st = res.stationary()
+            ratio = st["sigma_x_nm"] / lin["sigma_x_full_nm"]
+            rel_se = st["sigma_x_se_nm"] / lin["sigma_x_full_nm"]
+            slip = stick_slip(res, d)
+            numbers[d.name][name] = {
+                "sigma_x_nm": st["sigma_x_nm"],
+                "ratio": ratio,
+                "rel_se": rel_se,
+                "mean_error_nm": st["mean_error_nm"],
+                "mean_error_se_nm": st["mean_error_se_nm"],
+                "stick_slip_index": slip.index,
+            }
+            if abs(ratio - 1) <= 3 * rel_se:
+                ok.append(f"{name} @ {d.name}")
+            rows.append(
+                [
+                    label,
+                    name,
+                    f"{st['sigma_x_nm']:.3g} +- {st['sigma_x_se_nm']:.2g}",
+                    f"{ratio:.3g} +- {rel_se:.2g}",
+                    f"{st['mean_error_nm']:.3g} +- {st['mean_error_se_nm']:.2g}",
+                    f"{slip.index:.3g}",
+                ]
+            )
+    tried = [f"{n} @ {d}" for d, v in numbers.items() for n in v]
     conclusion = (
         f"Weak-noise regime (D_xi = {design.plant.D_xi:.3g} nN^2 s): sigma_x of the linear theory "
-        f"({lin['sigma_x_full_nm']:.3g} nm) is matched (3 SE + 5%) by: "
-        f"{', '.join(ok) if ok else 'none'} of {', '.join(numbers)}."
+        f"({lin['sigma_x_full_nm']:.3g} nm) is matched within 3 standard errors by: "
+        f"{', '.join(ok) if ok else 'none'} (of {', '.join(tried)})."
     )
     md = [
         "## Weak-noise regime, where the linear theory is meant to hold",
         "",
-        f"Design `weak-noise`: the paper's feedback design with D_xi = {design.plant.D_xi:.3g} nN^2 s, so "
+        f"Design `{design.name}`: the paper's feedback design with D_xi = {design.plant.D_xi:.3g} nN^2 s, so "
         "that "
         f"`weak_noise_position` (ratio {chk['weak_noise_position'].ratio:.3g}) and `weak_noise_velocity` "
         f"(ratio {chk['weak_noise_velocity'].ratio:.3g}) hold by the default margin 10. Linear predictions: "
         f"sigma_x = {lin['sigma_x_full_nm']:.3g} nm (Lyapunov, with k_I; paper's formula "
         f"{lin['sigma_x_paper_nm']:.3g} nm), sigma_v = {lin['sigma_v_paper_nm_per_s']:.3g} nm/s, "
-        "mean tracking error 0.",
+        "mean tracking error 0. The same plant is run at two sample periods; the ff ratio is the "
+        "`sampled_lattice_feedforward` condition (needs <= 0.1).",
         "",
         md_table(
-            ["estimator", "sigma_x [nm]", "sigma_x / linear", "mean error [nm]", "stick-slip index"], rows
+            ["design", "estimator", "sigma_x [nm]", "sigma_x / linear", "mean error [nm]",
+             "stick-slip index"], rows
         ),
         "",
         conclusion,

@@ -187,7 +187,7 @@ def simulate(
         raise TypeError("step must be a StepControl")
     n_paths, seed = int(n_paths), int(seed)
 
-    Ts = float(Ts) if Ts is not None else design.controller.T / 100.0
+    Ts = float(Ts) if Ts is not None else design.controller.sample_period
     dt = float(dt) if dt is not None else default_dt(design, Ts)
     n_sub = _multiple(Ts, dt, "dt", "Ts")
     n_samples = _multiple(float(t_end), Ts, "t_end", "t_end")

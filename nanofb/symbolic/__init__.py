@@ -28,6 +28,7 @@ from ._estimator import estimator_static_bias as estimator_static_bias
 from ._estimator import exprel as exprel
 from ._estimator import filter_dc_gain as filter_dc_gain
 from ._estimator import window_filter_response as window_filter_response
+from ._estimator import zoh_lattice_force_error as zoh_lattice_force_error
 from ._numeric import NumericFunction as NumericFunction
 from ._numeric import numeric_function as numeric_function
 from ._robust import first_order_delta_x as first_order_delta_x

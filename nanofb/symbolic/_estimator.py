@@ -24,6 +24,7 @@ __all__ = [
     "estimator_lattice_error",
     "estimator_loop_slope",
     "estimator_noise",
+    "zoh_lattice_force_error",
 ]
 
 
@@ -128,6 +129,24 @@ def estimator_lattice_error() -> sp.Expr:
     omega_L = 2 * sp.pi * S["v_star"] / S["a"]
     miss = miss.subs({X: S["gamma_ft"] * S["T"], Y: omega_L * S["T"]})
     return miss * S["F_f2"] / S["k_c"]
+
+
+@disk_cached
+def zoh_lattice_force_error() -> sp.Expr:
+    """Largest drift of the held lattice feed-forward from the plant's lattice force [nN].
+
+    The sampled law holds ``F_f2 sin(2 pi xhat_k/a)`` over ``[t_k, t_k + Ts)`` while
+    the tracking tip advances by ``v* (t - t_k)``; to first order in ``v* Ts`` the
+    mismatch is ``|d/dx F_f2 sin(2 pi x/a)| v* (t - t_k)``, largest (``|cos| = 1``)
+    at the end of the hold: ``2 pi F_f2 v* Ts / a``.
+    """
+    S = SYMBOLS
+    x, tau = sp.symbols("x tau", real=True)
+    lattice = S["F_f2"] * sp.sin(2 * sp.pi * x / S["a"])
+    held_error = sp.series(lattice.subs(x, x + S["v_star"] * tau) - lattice, tau, 0, 2).removeO()
+    slope = sp.diff(held_error, tau)  # F_f2 (2 pi/a) v* cos(2 pi x/a)
+    bound = sp.Abs(slope).subs(sp.cos(2 * sp.pi * x / S["a"]), 1)
+    return sp.simplify(bound * S["Ts"])
 
 
 @disk_cached

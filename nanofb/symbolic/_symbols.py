@@ -18,7 +18,7 @@ import sympy as sp
 
 __all__ = ["SYMBOLS", "PLANT_KEYS", "UNCERTAINTY_KEYS", "GAIN_KEYS", "sym", "s", "x_star", "t"]
 
-_POSITIVE = ("k_c", "m", "F_f1", "v_1", "a", "v_star", "T")
+_POSITIVE = ("k_c", "m", "F_f1", "v_1", "a", "v_star", "T", "Ts")
 _NONNEGATIVE = ("F_f2", "D_xi", "D_eta", "k_x", "k_I", "gamma_ft")
 _REAL = ("F_f0", "Dk_c", "DF_f0", "DF_f1", "DF_f2", "Dv_1", "Da", "Dphi", "theta", "theta_p")
 
