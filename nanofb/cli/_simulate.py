@@ -48,7 +48,8 @@ def register(subparsers) -> None:
     p.add_argument("--t-end", type=_positive(float), default=20.0, help="duration [s] (default 20)")
     p.add_argument("--seed", type=_seed, default=0, help="seed (default 0)")
     p.add_argument("--dt", type=_positive(float), default=None, help="base step [s] (default: automatic)")
-    p.add_argument("--Ts", type=_positive(float), default=None, help="controller period [s] (default T/100)")
+    p.add_argument("--Ts", type=_positive(float), default=None,
+                   help="controller period [s] (default: the design's controller.Ts, else T/100)")
     p.add_argument("--save-every", type=_positive(float), default=None, help="output interval [s]")
     p.add_argument("--model", default="inertial", help="inertial or overdamped")
     p.add_argument("--friction", default="smooth", help="smooth, paper or linear")
