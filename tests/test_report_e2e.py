@@ -115,3 +115,13 @@ def test_validate_bad_input_exits_2(capsys, tmp_path):
     assert main(["validate", "examples/weak-noise.toml", "--controller", "nope"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all(line.startswith("nanofb validate: error:") for line in err)
+
+
+def test_validate_explains_hot_tip_divergence():
+    d = PRESETS["paper-feedback"]
+    res = validate_design(d, controller="ideal", n_paths=2, t_end=0.05, corners=False, progress=False)
+    c = res.check["no_divergence"]
+    assert not c.passed
+    from nanofb.analysis import settled_loop_map
+
+    assert f"grows by {settled_loop_map(d).spectral_radius:.3g} per sample" in c.description

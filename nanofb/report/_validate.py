@@ -83,6 +83,22 @@ def box_corners(design: Design, *, max_corners: int = 16) -> list[Design]:
     return out
 
 
+def _hot_tip_hint(design: Design, controller: str) -> str:
+    """Why a position-passing estimator diverges when the noise is not weak (docs/simulator.md)."""
+    if controller not in ("ideal", "analysis"):
+        return ""
+    from ..analysis import settled_loop_map
+    from ..check import check_design
+
+    if check_design(design.nominal())["weak_noise_velocity"].passed:
+        return ""
+    m = settled_loop_map(design)
+    if m.stable:
+        return ""
+    return (f"; hot tip: the settled sampled loop grows by {m.spectral_radius:.3g} per sample "
+            "(k_x > k_c, nanofb.analysis.settled_loop_map)")
+
+
 def _cond(name, passed, lhs, rhs, unit, desc, relation="<") -> Condition:
     ratio = lhs / rhs if rhs not in (0, 0.0) else math.inf
     return Condition(
@@ -155,7 +171,7 @@ def validate_design(
                 failed,
                 1,
                 "paths",
-                f"paths that failed ({res.status_counts()})",
+                f"paths that failed ({res.status_counts()}){_hot_tip_hint(d, controller) if failed else ''}",
             )
         )
         if res.n_ok < 2:
