@@ -35,7 +35,6 @@ import numpy as np  # noqa: E402
 
 from nanofb import PRESETS, Initial  # noqa: E402
 from nanofb.sim import StepControl, simulate  # noqa: E402
-from nanofb.sim._ensemble import default_dt  # noqa: E402
 
 PN = PRESETS["paper-feedback"]
 WN = PRESETS["weak-noise"]
@@ -78,31 +77,37 @@ def throughput(quick: bool) -> None:
 
 
 def paper(quick: bool) -> None:
-    dt = default_dt(PN, 1e-3)
+    dt = 1e-3 / 128  # the fast setting of docs/simulator.md (the default step is default_dt, 9.8e-7 s)
     T = 2.0 if quick else 20.0
     simulate(PN, controller="paper", t_end=1e-3, n_paths=2, progress=False)
+    simulate(PN, controller="paper", t_end=1e-3, n_paths=2, progress=False, scheme="exponential-trapezoid")
+    # before (issue 4 as first built): trapezoid chord at its default step Ts/1024; after: the default
+    before_dt = 1e-3 / 1024
+    rb, wb = _timed(
+        lambda: simulate(PN, controller="paper", t_end=T, n_paths=20, seed=1, progress=False, save_every=0.01,
+                         dt=before_dt, scheme="exponential-trapezoid")
+    )
     r, w = _timed(
-        lambda: simulate(PN, controller="paper", t_end=T, n_paths=20, seed=1, progress=False, save_every=0.01)
+        lambda: simulate(PN, controller="paper", t_end=T, n_paths=20, seed=1, progress=False, save_every=0.01,
+                         dt=dt)
     )
     st = r.stationary()
+    stb = rb.stationary()
+    keys = ("window_s", "mean_error_nm", "mean_error_se_nm", "sigma_x_nm", "sigma_x_se_nm",
+            "sigma_v_nm_per_s")
     res = {
         "dt_s": dt,
         "t_end_s": T,
         "wall_s": w,
         "status": r.status_counts(),
-        "stationary": {
-            k: st[k]
-            for k in (
-                "window_s",
-                "mean_error_nm",
-                "mean_error_se_nm",
-                "sigma_x_nm",
-                "sigma_x_se_nm",
-                "sigma_v_nm_per_s",
-            )
-        },
+        "stationary": {k: st[k] for k in keys},
+        "before": {"scheme": "exponential-trapezoid", "dt_s": before_dt, "wall_s": wb,
+                   "stationary": {k: stb[k] for k in keys}},
     }
-    print(f"[paper] 20 paths x {T:g} s at dt = {dt:.3g} s: {w:.1f} s wall, sigma_x {st['sigma_x_nm']:.2f} nm")
+    print(f"[paper] before: 20 paths x {T:g} s, trapezoid chord at dt = {before_dt:.3g} s: {wb:.1f} s wall, "
+          f"sigma_x {stb['sigma_x_nm']:.2f} +- {stb['sigma_x_se_nm']:.2f} nm")
+    print(f"[paper] after:  20 paths x {T:g} s at dt = {dt:.3g} s: {w:.1f} s wall, sigma_x "
+          f"{st['sigma_x_nm']:.2f} +- {st['sigma_x_se_nm']:.2f} nm, mean error {st['mean_error_nm']:.3f} nm")
     # accuracy: the same Brownian path at dt and dt/4
     Tc = 0.2 if quick else 1.0
     kw = dict(
@@ -210,6 +215,8 @@ def wp(quick: bool) -> None:
         methods[f"kernel {scheme}"] = runs
 
     kernel("exponential", [1.6e-5, 8e-6, 4e-6, 2e-6, 1e-6, 5e-7, 2.5e-7])
+    kernel("exponential-trapezoid", [1.6e-5, 8e-6, 4e-6, 2e-6, 1e-6, 5e-7, 2.5e-7])
+    kernel("exponential-bridge", [1.6e-5, 8e-6, 4e-6, 2e-6, 1e-6, 5e-7, 2.5e-7])
     kernel("implicit", [1e-6, 5e-7, 2.5e-7, 1.25e-7, 6.25e-8, 3.125e-8])
     kernel("euler", [6.25e-8, 3.125e-8, 1.5625e-8, 7.8125e-9])
     em = []

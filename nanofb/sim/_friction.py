@@ -40,7 +40,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-__all__ = ["FrictionLaw", "FRICTION_LAWS", "friction_force", "smooth_tolerance"]
+__all__ = ["FrictionLaw", "FRICTION_LAWS", "friction_force", "smooth_tolerance", "fric_path_mean",
+           "bridge_mean_log_coulomb", "phi_sign_log"]
 
 PAPER, SMOOTH, LINEAR = 0, 1, 2
 
@@ -97,6 +98,91 @@ def fric(code, v, F0, F1, v1, vs):
         return F1 * math.asinh(z), F1 / (vr * r), -F1 * z / (vr * vr * r * r * r)
     # LINEAR
     return F0 + F1 * math.log(vs / v1) + F1 / vs * (v - vs), F1 / vs, 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def fric_path_mean(code, v, w, Fv, Fw, cv, c2v, F1, v1, r0):
+    """Mean of the friction force along the straight path from ``v`` to ``w``.
+
+    ``(G(w) - G(v))/(w - v)`` with the antiderivative ``G`` in closed form
+    (``v F(v) - F_f1 sqrt(v^2 + v_r^2)`` for ``smooth``, ``v F(v) - F_f1 v``
+    for ``paper``); a third-order Taylor expansion at ``v`` when ``|w - v|`` is
+    below ``1e-3 |v|`` (cancellation). ``Fv, Fw, cv, c2v`` are ``F(v), F(w),
+    F'(v), F''(v)``; ``vs`` is ``v*`` (unused here) and ``F0/F1`` is passed as
+    ``r0`` for ``v_r = 2 v_1 exp(-F_f0/F_f1)``.
+    """
+    d = w - v
+    if code == LINEAR:
+        return 0.5 * (Fv + Fw)
+    if abs(d) <= 1e-3 * abs(v):
+        return Fv + 0.5 * cv * d + c2v * d * d / 6.0
+    if code == PAPER:
+        return (w * Fw - v * Fv) / d - F1
+    vr = 2.0 * v1 * math.exp(-r0)
+    return (w * Fw - v * Fv - F1 * (math.hypot(w, vr) - math.hypot(v, vr))) / d
+
+
+_PHI_STEP = 1.0 / 128.0
+_PHI_RMAX = 12.0
+
+
+def _phi_table() -> np.ndarray:
+    """``phi(r) = E[sign(r + Z) ln|r + Z|]``, ``Z ~ N(0, 1)``, on ``r = 0, 1/128, ..., 12``.
+
+    ``phi(r) = int_0^inf ln(y) (n(y - r) - n(y + r)) dy`` (``n``: the normal
+    density); the integrand vanishes like ``y ln y`` at 0, so the trapezoid
+    rule on a fine grid is accurate (checked against adaptive quadrature in
+    the tests).
+    """
+    r = np.arange(int(round(_PHI_RMAX / _PHI_STEP)) + 1)[:, None] * _PHI_STEP
+    y = np.linspace(0.0, _PHI_RMAX + 10.0, 8001)[None, 1:]
+    c = 1.0 / math.sqrt(2.0 * math.pi)
+    f = np.log(y) * c * (np.exp(-0.5 * (y - r) ** 2) - np.exp(-0.5 * (y + r) ** 2))
+    dy = y[0, 1] - y[0, 0]
+    return (f.sum(axis=1) - 0.5 * f[:, -1]) * dy
+
+
+_PHI = _phi_table()
+
+
+@njit(cache=True, error_model="numpy")
+def phi_sign_log(r):
+    """``E[sign(r + Z) ln|r + Z|]`` (odd in ``r``): table, asymptotic series beyond ``r = 12``."""
+    a = abs(r)
+    if a >= _PHI_RMAX:
+        q = 1.0 / (a * a)
+        val = math.log(a) - q * (0.5 + 0.75 * q)
+    else:
+        u = a / _PHI_STEP
+        i = int(u)
+        f = u - i
+        val = _PHI[i] + f * (_PHI[i + 1] - _PHI[i])
+    return val if r >= 0.0 else -val
+
+
+_BR_X = np.array([0.0337652428984240, 0.1693953067668677, 0.3806904069584015,
+                  0.6193095930415985, 0.8306046932331323, 0.9662347571015760])
+_BR_W = np.array([0.0856622461895852, 0.1803807865240693, 0.2339569672863455,
+                  0.2339569672863455, 0.1803807865240693, 0.0856622461895852])
+_BR_SD = np.sqrt(_BR_X * (1.0 - _BR_X))
+_BR_LOGSD = np.log(_BR_SD)
+
+
+@njit(cache=True, error_model="numpy")
+def bridge_mean_log_coulomb(v, w, S, F0, F1, v1):
+    """Mean of ``sign(B)(F_f0 + F_f1 ln(|B|/v_1))`` over a Brownian bridge ``B`` from ``v`` to ``w``.
+
+    ``B(theta) ~ N(v + theta (w - v), S^2 theta (1 - theta))``, ``theta`` in
+    ``[0, 1]`` (6-point Gauss-Legendre rule); per node the Gaussian mean is
+    ``(F_f0 - F_f1 ln v_1 + F_f1 ln s) erf(r/sqrt 2) + F_f1 phi(r)``, ``r = mu/s``.
+    """
+    acc = 0.0
+    d = w - v
+    A = F0 + F1 * (math.log(S) - math.log(v1))
+    for i in range(6):
+        r = (v + _BR_X[i] * d) / (S * _BR_SD[i])
+        acc += _BR_W[i] * ((A + F1 * _BR_LOGSD[i]) * math.erf(r * 0.7071067811865476) + F1 * phi_sign_log(r))
+    return acc
 
 
 @njit(cache=True, error_model="numpy")

@@ -8,6 +8,16 @@ Schemes (``INTEGRATORS``)
     ``V(F_ext)`` instead of the current one, which makes the scheme
     asymptotic-preserving: as ``m/h -> 0`` it becomes the exponential Euler
     step of the overdamped model.
+    Non-stiff steps linearize friction by its chord over the predicted step,
+    with the constant part set so that the mean friction along the predicted
+    straight velocity path is exact (from the antiderivative of the law).
+    ``exponential-trapezoid``: the same with the plain chord (mean friction
+    ``(F(v) + F(v_p))/2``, the scheme before issue 4's performance work); it
+    underweights a sign flip inside the step (sigma_x +14 % at 8e-6 s for the
+    paper's noise against -1 % for ``exponential``, ``docs/simulator.md``).
+    ``exponential-bridge``: the mean friction over the Brownian bridge of the
+    velocity between ``v`` and ``v_p`` (smooth law; measured: monotone
+    convergence, bias +4.7 % at 8e-6 s, +0.5 % at 2e-6 s, 1.4x the cost per step).
     ``euler``: Euler-Maruyama, for comparison (unstable once ``h F'/m > 2``).
     ``implicit``: drift-implicit Euler (inertial model only), for comparison.
 Models (``MODELS``)
@@ -44,7 +54,18 @@ INTEGRATORS: dict[str, Scheme] = {
         ("inertial", "overdamped"),
         "1 (additive noise; measured, tests/test_sim_convergence.py)",
         "1; exact in law for linear drift at any step",
-        "local linearization + exact Ornstein-Uhlenbeck step of the linearized oscillator",
+        "local linearization + exact Ornstein-Uhlenbeck step of the linearized oscillator; "
+        "friction chord with the exact mean along the predicted path",
+    ),
+    "exponential-trapezoid": Scheme(
+        "exponential-trapezoid", 3, ("inertial",),
+        "1 (additive noise)", "1; exact in law for linear drift at any step",
+        "exponential with the plain friction chord (trapezoidal mean along the predicted path)",
+    ),
+    "exponential-bridge": Scheme(
+        "exponential-bridge", 4, ("inertial",),
+        "1 (additive noise)", "1; exact in law for linear drift at any step",
+        "exponential with the friction averaged over the Brownian bridge of the velocity (smooth law)",
     ),
     "euler": Scheme(
         "euler", 1, ("inertial", "overdamped"), "1 (additive noise)", "1",

@@ -45,6 +45,9 @@ from ._steps import (  # noqa: E402
     FAIL_DIVERGED,
     FAIL_NONFINITE,
     FAIL_VNONPOS,
+    FMEAN_BRIDGE,
+    FMEAN_PATH,
+    FMEAN_TRAPEZOID,
     FP_DT,
     FP_KC,
     FP_SIGETA,
@@ -63,7 +66,7 @@ from ._steps import (  # noqa: E402
 # integer parameter slots
 IP_SCHEME, IP_MODEL, IP_FRIC, IP_BASE, IP_LEVELS, IP_NSUB, IP_SEED = range(7)
 N_IP = 7
-SCHEME_EXP, SCHEME_EULER, SCHEME_IMPLICIT = 0, 1, 2
+SCHEME_EXP, SCHEME_EULER, SCHEME_IMPLICIT, SCHEME_EXP_TRAP, SCHEME_EXP_BRIDGE = 0, 1, 2, 3, 4
 MODEL_INERTIAL, MODEL_OVERDAMPED = 0, 1
 STREAM_ROOT, STREAM_BRIDGE, STREAM_RESID, STREAM_MEAS = 0, 1, 2, 4
 # counters per path
@@ -76,7 +79,11 @@ _MAX_STACK = 72
 def _step(scheme, model, x, v, t, h, dW, u_mid, code, fp, work):
     if model == MODEL_INERTIAL:
         if scheme == SCHEME_EXP:
-            return step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work)
+            return step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work, FMEAN_PATH)
+        if scheme == SCHEME_EXP_TRAP:
+            return step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work, FMEAN_TRAPEZOID)
+        if scheme == SCHEME_EXP_BRIDGE:
+            return step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work, FMEAN_BRIDGE)
         if scheme == SCHEME_EULER:
             return step_inertial_euler(x, v, t, h, dW, u_mid, code, fp, work)
         return step_inertial_implicit(x, v, t, h, dW, u_mid, code, fp, work)

@@ -22,7 +22,7 @@ import math
 
 from numba import njit
 
-from ._friction import PAPER, fric, fric_inv
+from ._friction import PAPER, SMOOTH, bridge_mean_log_coulomb, fric, fric_inv, fric_path_mean
 from ._ou2 import MU_MAX, ou2_coeffs, phi1_real
 
 # float parameter slots
@@ -33,6 +33,8 @@ N_FP = 22
 # failure codes
 OK, FAIL_VNONPOS, FAIL_NONFINITE, FAIL_DIVERGED, FAIL_NEWTON = 0, 1, 2, 3, 4
 TWO_PI = 2.0 * math.pi
+# friction chord of the non-stiff exponential step (see step_inertial_exp)
+FMEAN_TRAPEZOID, FMEAN_PATH, FMEAN_BRIDGE = 1, 2, 3
 
 
 @njit(cache=True, error_model="numpy")
@@ -96,7 +98,7 @@ def _lin_step(h, K, cr, m, bx, bv, sm, work):
 
 
 @njit(cache=True, error_model="numpy")
-def step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work):
+def step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work, fmode):
     """Exponential (local-linearization) step of the inertial model.
 
     Stiff steps (``h F'(v)/m > stiff``) linearize friction at the slaved
@@ -107,13 +109,20 @@ def step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work):
     lattice force by its chord, or, for excursions beyond ``a/pi``, by its
     average along the predicted path ``-(U(x + dx) - U(x))/dx``
     (``secant = False``: tangents at the step start).
+
+    ``fmode`` sets the constant part of the friction chord: ``FMEAN_TRAPEZOID``
+    (``F(v)``: the mean along the predicted path is ``(F(v) + F(v_p))/2``),
+    ``FMEAN_PATH`` (the exact mean of ``F`` along the straight path from ``v`` to
+    ``v_p``, from the antiderivative), ``FMEAN_BRIDGE`` (the mean over the
+    Brownian bridge of the velocity between ``v`` and ``v_p``, spread
+    ``sigma sqrt(h)/m``; smooth law only, otherwise ``FMEAN_PATH``).
     """
     kc, m, F1, F2, a = fp[FP_KC], fp[FP_M], fp[FP_F1], fp[FP_F2], fp[FP_A]
     F0, v1, vs, sig = fp[FP_F0], fp[FP_V1], fp[FP_VS], fp[FP_SIG]
     vfl = fp[FP_VFLOOR]
     L, lk = _lattice(x, fp)
     Fext = kc * (u_mid - x) - L  # spring and lattice force at x
-    Fv, cv, _ = fric(code, v, F0, F1, v1, vs)
+    Fv, cv, c2v = fric(code, v, F0, F1, v1, vs)
     if h * cv / m > fp[FP_STIFF]:
         Vs = fric_inv(code, Fext, F0, F1, v1, vs)
         Fs, cs, _ = fric(code, Vs, F0, F1, v1, vs)
@@ -131,8 +140,22 @@ def step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work):
     xp = x + 0.5 * h * (v + vp)
     dvp, dxp = vp - v, xp - x
     cs = cv
+    Fm = Fv  # constant part of the linearized friction at v: F(v) + cs (v' - v)
     if abs(dvp) > 1e-9 * (abs(v) + vfl) and not (code == PAPER and vp <= 0.0):
-        cs = max((fric(code, vp, F0, F1, v1, vs)[0] - Fv) / dvp, 0.0)
+        Fw = fric(code, vp, F0, F1, v1, vs)[0]
+        cs = max((Fw - Fv) / dvp, 0.0)
+        if fmode == FMEAN_PATH:
+            # exact mean of F along the predicted straight path (a sign flip inside the
+            # step is weighted by the time spent on each side, not by the trapezoid)
+            Fm = fric_path_mean(code, v, vp, Fv, Fw, cv, c2v, F1, v1, F0 / F1) - 0.5 * cs * dvp
+        elif fmode == FMEAN_BRIDGE:
+            S = sig * math.sqrt(h) / m
+            if code == SMOOTH and S > 1e4 * v1 * math.exp(-F0 / F1) and (
+                    v * vp <= 0.0 or min(abs(v), abs(vp)) < 2.5 * S):
+                Fm = bridge_mean_log_coulomb(v, vp, S, F0, F1, v1) - 0.5 * cs * dvp
+            else:
+                Fm = (fric_path_mean(code, v, vp, Fv, Fw, cv, c2v, F1, v1, F0 / F1) - 0.5 * cs * dvp
+                      + c2v * S * S / 12.0)
     K = kc + lk
     if F2 > 0.0 and abs(dxp) > 1e-9 * a:
         if abs(dxp) <= a / math.pi:
@@ -141,8 +164,8 @@ def step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work):
             th = TWO_PI * x / a + fp[FP_DPHI]
             kdx = TWO_PI * dxp / a
             Lav = F2 * (math.cos(th) - math.cos(th + kdx)) / kdx
-            return _finish(x, v, h, dW, v, Fext + L - Lav - Fv, kc, cs, True, code, fp, work)
-    return _finish(x, v, h, dW, v, Fext - Fv, K, cs, False, code, fp, work)
+            return _finish(x, v, h, dW, v, Fext + L - Lav - Fm, kc, cs, True, code, fp, work)
+    return _finish(x, v, h, dW, v, Fext - Fm, K, cs, False, code, fp, work)
 
 
 @njit(cache=True, error_model="numpy")
