@@ -25,6 +25,11 @@ from ._integrators import INTEGRATORS as INTEGRATORS
 from ._integrators import MODELS as MODELS
 from ._integrators import Scheme as Scheme
 from ._integrators import StepControl as StepControl
+from ._langevin_ref import LANGEVIN_SCHEMES as LANGEVIN_SCHEMES
+from ._langevin_ref import Oscillator as Oscillator
+from ._langevin_ref import run_scheme as run_scheme
+from ._langevin_ref import scheme_law as scheme_law
+from ._langevin_ref import zoh_loop_law as zoh_loop_law
 from ._result import REASONS as REASONS
 from ._result import SimPlot as SimPlot
 from ._result import SimResult as SimResult
@@ -55,4 +60,9 @@ __all__ = [
     "loop_root_count",
     "friction_force",
     "smooth_tolerance",
+    "LANGEVIN_SCHEMES",
+    "Oscillator",
+    "scheme_law",
+    "zoh_loop_law",
+    "run_scheme",
 ]
