@@ -73,11 +73,30 @@ def fric(code, v, F0, F1, v1, vs):
 
     For ``code == PAPER`` the caller guarantees ``v > 0``.
     """
+    if code == SMOOTH:
+        return fric_vr(code, v, F0, F1, v1, vs, smooth_vr(F0, F1, v1))
+    return fric_vr(code, v, F0, F1, v1, vs, 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def smooth_vr(F0, F1, v1):
+    """``v_r = 2 v_1 exp(-F_f0/F_f1)`` of the smooth law as :func:`fric` evaluates it."""
+    return math.exp(math.log(2.0 * v1) - F0 / F1)  # 0 when it underflows
+
+
+@njit(cache=True, error_model="numpy")
+def path_mean_vr(v1, r0):
+    """``v_r`` as :func:`fric_path_mean` evaluates it (``r0 = F_f0/F_f1``)."""
+    return 2.0 * v1 * math.exp(-r0)
+
+
+@njit(cache=True, error_model="numpy")
+def fric_vr(code, v, F0, F1, v1, vs, vr):
+    """:func:`fric` with ``vr = smooth_vr(F0, F1, v1)`` precomputed (the kernel's form; smooth law only)."""
     if code == PAPER:
         return F0 + F1 * math.log(v / v1), F1 / v, -F1 / (v * v)
     if code == SMOOTH:
-        lr = math.log(2.0 * v1) - F0 / F1  # log of v_r
-        vr = math.exp(lr)  # 0 when it underflows: then only the first branch is taken
+        # vr is 0 when it underflows: then only the first branch is taken
         av = abs(v)
         if av > vr:
             t = vr / av
@@ -111,6 +130,16 @@ def fric_path_mean(code, v, w, Fv, Fw, cv, c2v, F1, v1, r0):
     F'(v), F''(v)``; ``vs`` is ``v*`` (unused here) and ``F0/F1`` is passed as
     ``r0`` for ``v_r = 2 v_1 exp(-F_f0/F_f1)``.
     """
+    return fric_path_mean_vr(code, v, w, Fv, Fw, cv, c2v, F1, path_mean_vr(v1, r0) if code == SMOOTH else 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def fric_path_mean_vr(code, v, w, Fv, Fw, cv, c2v, F1, vr):
+    """:func:`fric_path_mean` with ``vr = path_mean_vr(v1, r0)`` precomputed (unused unless smooth).
+
+    ``hypot(w, vr)`` is ``|w|`` to the last bit when ``vr < 1e-9 |w|``
+    (relative correction below ``5e-19``), which skips the call in that case.
+    """
     d = w - v
     if code == LINEAR:
         return 0.5 * (Fv + Fw)
@@ -118,8 +147,10 @@ def fric_path_mean(code, v, w, Fv, Fw, cv, c2v, F1, v1, r0):
         return Fv + 0.5 * cv * d + c2v * d * d / 6.0
     if code == PAPER:
         return (w * Fw - v * Fv) / d - F1
-    vr = 2.0 * v1 * math.exp(-r0)
-    return (w * Fw - v * Fv - F1 * (math.hypot(w, vr) - math.hypot(v, vr))) / d
+    aw, av = abs(w), abs(v)
+    hw = aw if vr < 1e-9 * aw else math.hypot(w, vr)
+    hv = av if vr < 1e-9 * av else math.hypot(v, vr)
+    return (w * Fw - v * Fv - F1 * (hw - hv)) / d
 
 
 _PHI_STEP = 1.0 / 128.0

@@ -40,7 +40,7 @@ from numba import njit, prange  # noqa: E402
 
 from ._friction import PAPER  # noqa: E402
 from ._ou2 import WORK_LEN  # noqa: E402
-from ._rng import node_key, normal, seed_key  # noqa: E402
+from ._rng import child_key, normal, seed_key  # noqa: E402
 from ._steps import (  # noqa: E402
     FAIL_DIVERGED,
     FAIL_NONFINITE,
@@ -55,6 +55,7 @@ from ._steps import (  # noqa: E402
     FP_VS,
     FP_XMAX,
     OK,
+    fp_tuple,
     slaved_velocity,
     step_inertial_euler,
     step_inertial_exp,
@@ -76,47 +77,54 @@ _MAX_STACK = 72
 
 
 @njit(cache=True, error_model="numpy")
-def _step(scheme, model, x, v, t, h, dW, u_mid, code, fp, work):
+def _step(scheme, model, x, v, t, h, dW, u_mid, code, fp):
     if model == MODEL_INERTIAL:
         if scheme == SCHEME_EXP:
-            return step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work, FMEAN_PATH)
+            return step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, FMEAN_PATH)
         if scheme == SCHEME_EXP_TRAP:
-            return step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work, FMEAN_TRAPEZOID)
+            return step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, FMEAN_TRAPEZOID)
         if scheme == SCHEME_EXP_BRIDGE:
-            return step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work, FMEAN_BRIDGE)
+            return step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, FMEAN_BRIDGE)
         if scheme == SCHEME_EULER:
-            return step_inertial_euler(x, v, t, h, dW, u_mid, code, fp, work)
-        return step_inertial_implicit(x, v, t, h, dW, u_mid, code, fp, work)
+            return step_inertial_euler(x, v, t, h, dW, u_mid, code, fp)
+        return step_inertial_implicit(x, v, t, h, dW, u_mid, code, fp)
     if scheme == SCHEME_EULER:
-        return step_overdamped_euler(x, v, t, h, dW, u_mid, code, fp, work)
-    return step_overdamped_exp(x, v, t, h, dW, u_mid, code, fp, work)
+        return step_overdamped_euler(x, v, t, h, dW, u_mid, code, fp)
+    return step_overdamped_exp(x, v, t, h, dW, u_mid, code, fp)
 
 
 @njit(cache=True, error_model="numpy")
 def _base_increment(sk, p, n, b, dt):
     """Brownian increment of base step ``n`` (depth ``b`` in its root) and its node id."""
     j = n >> b
+    hid, dw = _base_increment_root(child_key(child_key(sk, p), j), n, j, b, dt)
+    return j, hid, dw
+
+
+@njit(cache=True, error_model="numpy")
+def _base_increment_root(rk, n, j, b, dt):
+    """:func:`_base_increment` under the root-step key ``rk = child_key(child_key(sk, p), j)``."""
     ib = n - (j << b)
     hc = dt * (1 << b)
-    dw = math.sqrt(hc) * normal(node_key(sk, p, j, 1), STREAM_ROOT)
+    dw = math.sqrt(hc) * normal(child_key(rk, 1), STREAM_ROOT)
     hid = 1
     for lev in range(b):
         bit = (ib >> (b - 1 - lev)) & 1
-        left = 0.5 * dw + 0.5 * math.sqrt(hc) * normal(node_key(sk, p, j, hid), STREAM_BRIDGE)
+        left = 0.5 * dw + 0.5 * math.sqrt(hc) * normal(child_key(rk, hid), STREAM_BRIDGE)
         dw = left if bit == 0 else dw - left
         hid = 2 * hid + bit
         hc *= 0.5
-    return j, hid, dw
+    return hid, dw
 
 
 @njit(cache=True, error_model="numpy")
 def _run_path(p, x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip, fint, eta, ws, wi):
     scheme, model, code = ip[IP_SCHEME], ip[IP_MODEL], ip[IP_FRIC]
     b, nlev, nsub = ip[IP_BASE], ip[IP_LEVELS], ip[IP_NSUB]
-    sk = seed_key(ip[IP_SEED])
+    pk = child_key(seed_key(ip[IP_SEED]), p)  # key prefix of the path
     dt, kc = fp[FP_DT], fp[FP_KC]
     vmax, xmax, vstar = fp[FP_VMAX], fp[FP_XMAX], fp[FP_VS]
-    work = ws[p, :2]
+    fpt = fp_tuple(fp)
     st_dw = ws[p, 2]
     st_hid = wi[p, 0]
     st_lev = wi[p, 1]
@@ -127,7 +135,9 @@ def _run_path(p, x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip,
         fsum = 0.0
         for i in range(nsub):
             n = n0 + k * nsub + i
-            j, hid, dw = _base_increment(sk, p, n, b, dt)
+            j = n >> b
+            rk = child_key(pk, j)  # key prefix of the root step
+            hid, dw = _base_increment_root(rk, n, j, b, dt)
             top = 0
             st_dw[0], st_hid[0], st_lev[0] = dw, hid, 0
             off = 0.0  # offset inside the base step, in units of dt (dyadic, exact)
@@ -139,10 +149,11 @@ def _run_path(p, x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip,
                 t = (n + off) * dt
                 u_mid = u0 + u_rate * (t + 0.5 * h - t0)
                 dx, dv, rxx, rxv, rvv, refine, fail, frozen = _step(
-                    scheme, model, xp, vp, t, h, dwn, u_mid, code, fp, work
+                    scheme, model, xp, vp, t, h, dwn, u_mid, code, fpt
                 )
+                key = child_key(rk, hidn)  # node_key(seed key, p, j, hidn)
                 if fail == OK and refine and lev < nlev and top + 2 < _MAX_STACK:
-                    left = 0.5 * dwn + 0.5 * math.sqrt(h) * normal(node_key(sk, p, j, hidn), STREAM_BRIDGE)
+                    left = 0.5 * dwn + 0.5 * math.sqrt(h) * normal(key, STREAM_BRIDGE)
                     top += 1
                     st_dw[top], st_hid[top], st_lev[top] = dwn - left, 2 * hidn + 1, lev + 1
                     top += 1
@@ -150,7 +161,6 @@ def _run_path(p, x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip,
                     counts[p, C_SPLITS] += 1
                     continue
                 if fail == OK:
-                    key = node_key(sk, p, j, hidn)
                     a0 = normal(key, STREAM_RESID) if rxx != 0.0 else 0.0
                     a1 = normal(key, STREAM_RESID + 1) if (rxv != 0.0 or rvv != 0.0) else 0.0
                     xn = xp + dx + rxx * a0 + rxv * a1
@@ -177,9 +187,9 @@ def _run_path(p, x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip,
                 if frozen:
                     counts[p, C_FROZEN] += 1
         fint[p] = fsum / Ts
-        eta[p] = fp[FP_SIGETA] * normal(node_key(sk, p, k0 + k + 1, 0), STREAM_MEAS)
+        eta[p] = fp[FP_SIGETA] * normal(child_key(child_key(pk, k0 + k + 1), 0), STREAM_MEAS)
     if model == MODEL_OVERDAMPED:
-        vp = slaved_velocity(xp, u0 + u_rate * n_int * Ts, code, fp)
+        vp = slaved_velocity(xp, u0 + u_rate * n_int * Ts, code, fpt)
     x[p], v[p] = xp, vp
 
 

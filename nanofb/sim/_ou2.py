@@ -150,6 +150,28 @@ def ou2_coeffs(h, K, c, m, work):
     ``mu_max`` is the largest real part of an eigenvalue of ``hA``; when it
     exceeds :data:`MU_MAX` the other values are not computed (zeros).
     """
+    al, be, w, jxx, jvv, mu, done = _ou2_separated(h, K, c, m)
+    if done:
+        return al, be, w, jxx, jvv, mu
+    return _ou2_series(h, K, c, m, work)
+
+
+@njit(cache=True, error_model="numpy")
+def ou2_coeffs_kernel(h, K, c, m):
+    """:func:`ou2_coeffs` without a scratch argument (the kernel's form).
+
+    An array argument costs two atomic reference-count updates per call; the
+    rare nearly-equal-eigenvalue branch allocates its scratch space instead.
+    """
+    al, be, w, jxx, jvv, mu, done = _ou2_separated(h, K, c, m)
+    if done:
+        return al, be, w, jxx, jvv, mu
+    return _ou2_series(h, K, c, m, np.empty((2, WORK_LEN)))
+
+
+@njit(cache=True, error_model="numpy")
+def _ou2_separated(h, K, c, m):
+    """The separated-eigenvalue branches; ``done`` False leaves the step to :func:`_ou2_series`."""
     s = -0.5 * h * c / m
     det = h * h * K / m
     d2 = s * s - det
@@ -159,7 +181,7 @@ def ou2_coeffs(h, K, c, m, work):
         mu2 = s - d
         mu1 = det / mu2
         if mu1 > MU_MAX:
-            return 0.0, 0.0, 0.0, 0.0, 0.0, mu1
+            return 0.0, 0.0, 0.0, 0.0, 0.0, mu1, True
         # three expm1 calls give every exponential needed (e^{2mu} - 1 = g (g + 2))
         g1 = math.expm1(mu1)
         g2 = math.expm1(mu2)
@@ -173,7 +195,7 @@ def ou2_coeffs(h, K, c, m, work):
         p12 = phi1_real(2.0 * s)
         jxx = (p11 - 2.0 * p12 + p22) / (4.0 * d2)
         jvv = (mu1 * mu1 * p11 - 2.0 * det * p12 + mu2 * mu2 * p22) / (4.0 * d2)
-        return alpha, beta, w, jxx, jvv, mu1
+        return alpha, beta, w, jxx, jvv, mu1, True
     if d2 <= -_TAU2 * scale:
         dl = math.sqrt(-d2)
         # e^z - 1 at z = s + i dl and at 2z from one expm1, cos, sin
@@ -204,7 +226,17 @@ def ou2_coeffs(h, K, c, m, work):
         jxx = (p12 - pr) / (2.0 * dl * dl)
         re_mu2p = (s * s - dl * dl) * pr - 2.0 * s * dl * pi
         jvv = (det * p12 - re_mu2p) / (2.0 * dl * dl)
-        return fr, fi / dl, w, jxx, jvv, s
+        return fr, fi / dl, w, jxx, jvv, s, True
+    return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False
+
+
+@njit(cache=True, error_model="numpy")
+def _ou2_series(h, K, c, m, work):
+    """Nearly equal eigenvalues of ``hA``: series in ``d^2`` (``work``: scratch, shape ``(2, WORK_LEN)``)."""
+    s = -0.5 * h * c / m
+    det = h * h * K / m
+    d2 = s * s - det
+    scale = max(1.0, s * s)
     # nearly equal eigenvalues: series in d^2, as many terms as |d^2|/scale needs
     mu_max = s + math.sqrt(d2) if d2 > 0.0 else s
     if mu_max > MU_MAX:

@@ -31,7 +31,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["seed_key", "node_key", "normal", "normals"]
+__all__ = ["seed_key", "node_key", "child_key", "normal", "normals"]
 
 _U = np.uint64
 _GOLDEN = _U(0x9E3779B97F4A7C15)
@@ -81,9 +81,14 @@ def seed_key(seed):
 @njit(cache=True, error_model="numpy")
 def node_key(skey, path, j, node):
     """Key of ``(path, j, node)`` under a seed key: three chained mixes."""
-    z = _mix(skey + (_U(path) + _ONE) * _GOLDEN)
-    z = _mix(z + (_U(j) + _ONE) * _GOLDEN)
-    return _mix(z + (_U(node) + _ONE) * _GOLDEN)
+    return child_key(child_key(child_key(skey, path), j), node)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def child_key(key, field):
+    """One link of the chain of :func:`node_key`: ``child_key(child_key(child_key(s, p), j), n)``
+    is ``node_key(s, p, j, n)``, so the kernel computes the path and root-step prefixes once."""
+    return _mix(key + (_U(field) + _ONE) * _GOLDEN)
 
 
 @njit(cache=True, inline="always", error_model="numpy")

@@ -13,7 +13,9 @@ on the noise only through ``dW``, so ``refine`` (the step-size criterion
 evaluated on them) never looks at ``a0, a1``: refining or not cannot bias
 their distribution.
 
-Parameters arrive in one float64 array ``fp`` (indices ``FP_*``).
+Parameters arrive in ``fp`` (indices ``FP_*``): the float64 array of ``simulate``, or inside the
+kernel the same values as a tuple (:func:`fp_tuple`), which a call passes without the atomic
+reference-count updates an array argument costs.
 """
 
 from __future__ import annotations
@@ -22,14 +24,26 @@ import math
 
 from numba import njit
 
-from ._friction import PAPER, SMOOTH, bridge_mean_log_coulomb, fric, fric_inv, fric_path_mean
-from ._ou2 import MU_MAX, ou2_coeffs, phi1_real
+from ._friction import (
+    PAPER,
+    SMOOTH,
+    bridge_mean_log_coulomb,
+    fric,
+    fric_inv,
+    fric_path_mean_vr,
+    fric_vr,
+    path_mean_vr,
+    smooth_vr,
+)
+from ._ou2 import MU_MAX, ou2_coeffs_kernel, phi1_real
 
 # float parameter slots
 FP_KC, FP_M, FP_F0, FP_F1, FP_F2, FP_V1, FP_A, FP_DPHI, FP_SIG, FP_VS = range(10)
 FP_TOLX, FP_TOLV, FP_VFLOOR, FP_VMAX, FP_XMAX, FP_SIGETA, FP_DT, FP_STIFF, FP_NOISELIN = range(10, 19)
 FP_NSIG, FP_LATNOISE, FP_SECANT = 19, 20, 21
 N_FP = 22
+# derived constants appended by fp_tuple (kernel only): v_r of fric and of fric_path_mean, F_f2 2 pi/a
+FP_VR, FP_VRPM, FP_LK = 22, 23, 24
 # failure codes
 OK, FAIL_VNONPOS, FAIL_NONFINITE, FAIL_DIVERGED, FAIL_NEWTON = 0, 1, 2, 3, 4
 TWO_PI = 2.0 * math.pi
@@ -38,10 +52,37 @@ FMEAN_TRAPEZOID, FMEAN_PATH, FMEAN_BRIDGE = 1, 2, 3
 
 
 @njit(cache=True, error_model="numpy")
+def fp_tuple(fp):
+    """The parameter array ``fp`` as a tuple (same ``FP_*`` indices) plus the derived constants.
+
+    ``FP_VR``, ``FP_VRPM``: ``v_r`` exactly as :func:`fric` and :func:`fric_path_mean`
+    compute it; ``FP_LK``: ``F_f2 2 pi / a`` as :func:`_lattice` computes it. Step
+    functions use them; functions also called with the plain array do not.
+    """
+    F0, F1, v1 = fp[FP_F0], fp[FP_F1], fp[FP_V1]
+    return (fp[0], fp[1], fp[2], fp[3], fp[4], fp[5], fp[6], fp[7], fp[8], fp[9], fp[10], fp[11],
+            fp[12], fp[13], fp[14], fp[15], fp[16], fp[17], fp[18], fp[19], fp[20], fp[21],
+            smooth_vr(F0, F1, v1), path_mean_vr(v1, F0 / F1), fp[FP_F2] * TWO_PI / fp[FP_A])
+
+
+@njit(cache=True, error_model="numpy")
 def _lattice(x, fp):
     th = TWO_PI * x / fp[FP_A] + fp[FP_DPHI]
     F2 = fp[FP_F2]
     return F2 * math.sin(th), F2 * TWO_PI / fp[FP_A] * math.cos(th)
+
+
+@njit(cache=True, error_model="numpy")
+def _lattice_k(x, fp):
+    """:func:`_lattice` on the kernel's tuple (``F_f2 2 pi/a`` precomputed)."""
+    th = TWO_PI * x / fp[FP_A] + fp[FP_DPHI]
+    return fp[FP_F2] * math.sin(th), fp[FP_LK] * math.cos(th)
+
+
+@njit(cache=True, error_model="numpy")
+def _lattice_force(x, fp):
+    """The lattice force of :func:`_lattice` alone (no slope: one ``sin``)."""
+    return fp[FP_F2] * math.sin(TWO_PI * x / fp[FP_A] + fp[FP_DPHI])
 
 
 @njit(cache=True, error_model="numpy")
@@ -67,9 +108,9 @@ def _criteria(v, dx, dv, vref, qx, qv, h, fp):
 
 
 @njit(cache=True, error_model="numpy")
-def _lin_step(h, K, cr, m, bx, bv, sm, work):
+def _lin_step(h, K, cr, m, bx, bv, sm):
     """Mean (incl. the dW coefficients) and residual factors of the linearized step."""
-    al, be, w, jxx, jvv, mu = ou2_coeffs(h, K, cr, m, work)
+    al, be, w, jxx, jvv, mu = ou2_coeffs_kernel(h, K, cr, m)
     if mu > MU_MAX:
         return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False
     s = -0.5 * h * cr / m
@@ -98,7 +139,7 @@ def _lin_step(h, K, cr, m, bx, bv, sm, work):
 
 
 @njit(cache=True, error_model="numpy")
-def step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work, fmode):
+def step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, fmode):
     """Exponential (local-linearization) step of the inertial model.
 
     Stiff steps (``h F'(v)/m > stiff``) linearize friction at the slaved
@@ -119,22 +160,22 @@ def step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work, fmode):
     """
     kc, m, F1, F2, a = fp[FP_KC], fp[FP_M], fp[FP_F1], fp[FP_F2], fp[FP_A]
     F0, v1, vs, sig = fp[FP_F0], fp[FP_V1], fp[FP_VS], fp[FP_SIG]
-    vfl = fp[FP_VFLOOR]
-    L, lk = _lattice(x, fp)
+    vfl, vr = fp[FP_VFLOOR], fp[FP_VR]
+    L, lk = _lattice_k(x, fp)
     Fext = kc * (u_mid - x) - L  # spring and lattice force at x
-    Fv, cv, c2v = fric(code, v, F0, F1, v1, vs)
+    Fv, cv, c2v = fric_vr(code, v, F0, F1, v1, vs, vr)
     if h * cv / m > fp[FP_STIFF]:
         Vs = fric_inv(code, Fext, F0, F1, v1, vs)
-        Fs, cs, _ = fric(code, Vs, F0, F1, v1, vs)
+        Fs, cs, _ = fric_vr(code, Vs, F0, F1, v1, vs, vr)
         lim = fp[FP_NOISELIN] * (abs(Vs) + vfl)
         if sig * sig / (2.0 * m * cs) <= lim * lim:
-            return _finish(x, v, h, dW, Vs, Fext - Fs - cs * (v - Vs), kc + lk, cs, False, code, fp, work)
+            return _finish(x, v, h, dW, Vs, Fext - Fs - cs * (v - Vs), kc + lk, cs, False, code, fp)
         # the noise spreads the velocity beyond the range where friction is
         # linear before it relaxes: no linearization holds over this step
-        r = _finish(x, v, h, dW, v, Fext - Fv, kc + lk, cv, False, code, fp, work)
+        r = _finish(x, v, h, dW, v, Fext - Fv, kc + lk, cv, False, code, fp)
         return r[0], r[1], r[2], r[3], r[4], True, r[6], r[7]
     if fp[FP_SECANT] == 0.0:
-        return _finish(x, v, h, dW, v, Fext - Fv, kc + lk, cv, False, code, fp, work)
+        return _finish(x, v, h, dW, v, Fext - Fv, kc + lk, cv, False, code, fp)
     # predictor (semi-implicit in the friction slope, stable for any h F'/m)
     vp = v + ((Fext - Fv) * h + sig * dW) / (m + cv * h)
     xp = x + 0.5 * h * (v + vp)
@@ -142,34 +183,34 @@ def step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, work, fmode):
     cs = cv
     Fm = Fv  # constant part of the linearized friction at v: F(v) + cs (v' - v)
     if abs(dvp) > 1e-9 * (abs(v) + vfl) and not (code == PAPER and vp <= 0.0):
-        Fw = fric(code, vp, F0, F1, v1, vs)[0]
+        Fw = fric_vr(code, vp, F0, F1, v1, vs, vr)[0]
         cs = max((Fw - Fv) / dvp, 0.0)
         if fmode == FMEAN_PATH:
             # exact mean of F along the predicted straight path (a sign flip inside the
             # step is weighted by the time spent on each side, not by the trapezoid)
-            Fm = fric_path_mean(code, v, vp, Fv, Fw, cv, c2v, F1, v1, F0 / F1) - 0.5 * cs * dvp
+            Fm = fric_path_mean_vr(code, v, vp, Fv, Fw, cv, c2v, F1, fp[FP_VRPM]) - 0.5 * cs * dvp
         elif fmode == FMEAN_BRIDGE:
             S = sig * math.sqrt(h) / m
             if code == SMOOTH and S > 1e4 * v1 * math.exp(-F0 / F1) and (
                     v * vp <= 0.0 or min(abs(v), abs(vp)) < 2.5 * S):
                 Fm = bridge_mean_log_coulomb(v, vp, S, F0, F1, v1) - 0.5 * cs * dvp
             else:
-                Fm = (fric_path_mean(code, v, vp, Fv, Fw, cv, c2v, F1, v1, F0 / F1) - 0.5 * cs * dvp
+                Fm = (fric_path_mean_vr(code, v, vp, Fv, Fw, cv, c2v, F1, fp[FP_VRPM]) - 0.5 * cs * dvp
                       + c2v * S * S / 12.0)
     K = kc + lk
     if F2 > 0.0 and abs(dxp) > 1e-9 * a:
         if abs(dxp) <= a / math.pi:
-            K = kc + (_lattice(xp, fp)[0] - L) / dxp
+            K = kc + (_lattice_force(xp, fp) - L) / dxp
         else:
             th = TWO_PI * x / a + fp[FP_DPHI]
             kdx = TWO_PI * dxp / a
             Lav = F2 * (math.cos(th) - math.cos(th + kdx)) / kdx
-            return _finish(x, v, h, dW, v, Fext + L - Lav - Fm, kc, cs, True, code, fp, work)
-    return _finish(x, v, h, dW, v, Fext - Fm, K, cs, False, code, fp, work)
+            return _finish(x, v, h, dW, v, Fext + L - Lav - Fm, kc, cs, True, code, fp)
+    return _finish(x, v, h, dW, v, Fext - Fm, K, cs, False, code, fp)
 
 
 @njit(cache=True, error_model="numpy")
-def _finish(x, v, h, dW, vref, f, K, c, frozen, code, fp, work):
+def _finish(x, v, h, dW, vref, f, K, c, frozen, code, fp):
     """Linearized exact step with force ``f`` at ``(x, v)``, stiffness ``K``, damping ``c``.
 
     Falls back to the frozen lattice (stiffness ``k_c``) when ``K < 0`` would
@@ -180,11 +221,11 @@ def _finish(x, v, h, dW, vref, f, K, c, frozen, code, fp, work):
     sm = fp[FP_SIG] / m
     ok = False
     if F2 > 0.0 and not frozen:
-        dxm, dvm, qx, qv, rxx, rxv, rvv, ok = _lin_step(h, K, c, m, v, f / m, sm, work)
+        dxm, dvm, qx, qv, rxx, rxv, rvv, ok = _lin_step(h, K, c, m, v, f / m, sm)
         ok = ok and abs(dxm + qx * dW) <= a / math.pi
     if not ok:
         frozen = F2 > 0.0
-        dxm, dvm, qx, qv, rxx, rxv, rvv, ok = _lin_step(h, kc, c, m, v, f / m, sm, work)
+        dxm, dvm, qx, qv, rxx, rxv, rvv, ok = _lin_step(h, kc, c, m, v, f / m, sm)
     dx = dxm + qx * dW
     dv = dvm + qv * dW
     refine = _criteria(v, dx, dv, vref, qx, qv, h, fp)
@@ -194,7 +235,7 @@ def _finish(x, v, h, dW, vref, f, K, c, frozen, code, fp, work):
 
 
 @njit(cache=True, error_model="numpy")
-def step_inertial_euler(x, v, t, h, dW, u_mid, code, fp, work):
+def step_inertial_euler(x, v, t, h, dW, u_mid, code, fp):
     """Euler-Maruyama step of the inertial model (forces at the step start)."""
     m = fp[FP_M]
     L, _ = _lattice(x, fp)
@@ -218,7 +259,7 @@ def _implicit_residual(y, x, v, h, noise, u_mid, code, fp):
 
 
 @njit(cache=True, error_model="numpy")
-def step_inertial_implicit(x, v, t, h, dW, u_mid, code, fp, work):
+def step_inertial_implicit(x, v, t, h, dW, u_mid, code, fp):
     """Drift-implicit (backward) Euler step of the inertial model.
 
     ``v' `` solves ``m (v' - v) = h F(x + h v', v') + sqrt(D) dW``; the scalar
@@ -307,7 +348,7 @@ def _od_drift(x, u_mid, code, fp):
 
 
 @njit(cache=True, error_model="numpy")
-def step_overdamped_exp(x, v, t, h, dW, u_mid, code, fp, work):
+def step_overdamped_exp(x, v, t, h, dW, u_mid, code, fp):
     """Exponential Euler step of the overdamped model (``v`` is not a state)."""
     Vs, cs, K, S = _od_drift(x, u_mid, code, fp)
     sc = fp[FP_SIG] / cs
@@ -327,7 +368,7 @@ def step_overdamped_exp(x, v, t, h, dW, u_mid, code, fp, work):
 
 
 @njit(cache=True, error_model="numpy")
-def step_overdamped_euler(x, v, t, h, dW, u_mid, code, fp, work):
+def step_overdamped_euler(x, v, t, h, dW, u_mid, code, fp):
     """Euler-Maruyama step of the overdamped model."""
     Vs, cs, K, S = _od_drift(x, u_mid, code, fp)
     qx = fp[FP_SIG] / cs
