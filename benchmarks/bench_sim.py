@@ -3,10 +3,11 @@
 Sections (``--only`` selects some):
 
 ``throughput``  path-steps per second of the kernel, paper noise and weak noise.
-``paper``       the paper's feedback experiment (20 paths, 20 s, paper noise, inertial)
-                at the default step: wall time, and the error of sigma_x and of the mean
-                tracking error against a 4x finer run on the same Brownian path; the
-                1000-path time from the measured throughput; the weak-noise experiment.
+``paper``       the paper's feedback experiment (20 paths, 20 s, paper noise, inertial):
+                the first scheme (trapezoid chord) and today's at the default step (timed
+                over 2 s, scaled) and at the fast setting (20 s); the error of sigma_x and
+                of the mean tracking error against 4x, 8x, 16x finer runs on the same
+                Brownian path; 1000 paths (scaled); the weak-noise experiment.
 ``wp``          work-precision on the paper-noise open loop: exponential, implicit and
                 Euler kernels, a vectorized numpy Euler-Maruyama and diffrax (if
                 installed), errors of sigma_x and of the mean tracking error against a
@@ -77,81 +78,71 @@ def throughput(quick: bool) -> None:
 
 
 def paper(quick: bool) -> None:
-    dt = 1e-3 / 128  # the fast setting of docs/simulator.md (the default step is default_dt, 9.8e-7 s)
+    """The paper's experiment: before (trapezoid chord), default step and fast setting, side by side."""
+    fast = 1e-3 / 128  # the fast setting of docs/simulator.md
+    default = 1e-3 / 1024  # default_dt for the paper's noise (9.8e-7 s)
     T = 2.0 if quick else 20.0
+    T_scaled = 0.2 if quick else 2.0  # the two fine-step runs are timed over this and scaled to T
     simulate(PN, controller="paper", t_end=1e-3, n_paths=2, progress=False)
     simulate(PN, controller="paper", t_end=1e-3, n_paths=2, progress=False, scheme="exponential-trapezoid")
-    # before (issue 4 as first built): trapezoid chord at its default step Ts/1024; after: the default
-    before_dt = 1e-3 / 1024
-    rb, wb = _timed(
-        lambda: simulate(PN, controller="paper", t_end=T, n_paths=20, seed=1, progress=False, save_every=0.01,
-                         dt=before_dt, scheme="exponential-trapezoid")
-    )
-    r, w = _timed(
-        lambda: simulate(PN, controller="paper", t_end=T, n_paths=20, seed=1, progress=False, save_every=0.01,
-                         dt=dt)
-    )
-    st = r.stationary()
-    stb = rb.stationary()
     keys = ("window_s", "mean_error_nm", "mean_error_se_nm", "sigma_x_nm", "sigma_x_se_nm",
             "sigma_v_nm_per_s")
-    res = {
-        "dt_s": dt,
-        "t_end_s": T,
-        "wall_s": w,
-        "status": r.status_counts(),
-        "stationary": {k: st[k] for k in keys},
-        "before": {"scheme": "exponential-trapezoid", "dt_s": before_dt, "wall_s": wb,
-                   "stationary": {k: stb[k] for k in keys}},
-    }
-    print(f"[paper] before: 20 paths x {T:g} s, trapezoid chord at dt = {before_dt:.3g} s: {wb:.1f} s wall, "
-          f"sigma_x {stb['sigma_x_nm']:.2f} +- {stb['sigma_x_se_nm']:.2f} nm")
-    print(f"[paper] after:  20 paths x {T:g} s at dt = {dt:.3g} s: {w:.1f} s wall, sigma_x "
-          f"{st['sigma_x_nm']:.2f} +- {st['sigma_x_se_nm']:.2f} nm, mean error {st['mean_error_nm']:.3f} nm")
-    # accuracy: the same Brownian path at dt and dt/4
+    res = {"t_end_s": T, "runs": {}}
+    for label, scheme, dt, horizon in (
+        ("before: exponential-trapezoid, default step", "exponential-trapezoid", default, T_scaled),
+        ("exponential, default step", "exponential", default, T_scaled),
+        ("exponential, fast setting", "exponential", fast, T),
+    ):
+        r, w = _timed(lambda scheme=scheme, dt=dt, horizon=horizon: simulate(
+            PN, controller="paper", t_end=horizon, n_paths=20, seed=1, progress=False,
+            save_every=0.01 if horizon >= 1 else 1e-3, dt=dt, scheme=scheme))
+        st = r.stationary()
+        res["runs"][label] = {"scheme": scheme, "dt_s": dt, "horizon_s": horizon, "wall_s": w,
+                              "wall_20_paths_T_s": w * T / horizon, "status": r.status_counts(),
+                              "stationary": {k: st[k] for k in keys}}
+        print(f"[paper] {label}: dt {dt:.3g} s, 20 paths x {horizon:g} s in {w:.1f} s -> "
+              f"{w * T / horizon:.1f} s for {T:g} s; sigma_x {st['sigma_x_nm']:.2f} +- "
+              f"{st['sigma_x_se_nm']:.2f} nm, mean error {st['mean_error_nm']:.3f} nm")
+    # accuracy of the fast setting and of the default step: the same Brownian path, 4x and 16x finer
     Tc = 0.2 if quick else 1.0
-    kw = dict(
-        controller="paper", t_end=Tc, n_paths=20, seed=2, progress=False, brownian_dt=dt, save_every=1e-3
-    )
-    a = simulate(PN, dt=dt, **kw).stationary((Tc / 4, Tc))
-    b = simulate(PN, dt=dt / 4, **kw).stationary((Tc / 4, Tc))
-    res["vs_4x_finer"] = {
+    kw = dict(controller="paper", t_end=Tc, n_paths=20, seed=2, progress=False, brownian_dt=fast,
+              save_every=1e-3)
+    stats = {f: simulate(PN, dt=fast / f, **kw).stationary((Tc / 4, Tc)) for f in (1, 4, 8, 16)}
+    ref = stats[16]
+    res["accuracy"] = {
         "horizon_s": Tc,
-        "sigma_x_rel_err": abs(a["sigma_x_nm"] / b["sigma_x_nm"] - 1),
-        "mean_error_abs_err_nm": abs(a["mean_error_nm"] - b["mean_error_nm"]),
-        "sigma_x_nm": b["sigma_x_nm"],
-        "mean_error_se_nm": b["mean_error_se_nm"],
+        "sigma_x_ref_nm": ref["sigma_x_nm"],
+        "mean_error_se_nm": ref["mean_error_se_nm"],
+        "sigma_x_rel_err": {f"dt/{f}" if f > 1 else "dt": stats[f]["sigma_x_nm"] / ref["sigma_x_nm"] - 1
+                            for f in (1, 4, 8)},
+        "sigma_x_rel_err_fast_vs_4x": stats[1]["sigma_x_nm"] / stats[4]["sigma_x_nm"] - 1,
+        "mean_error_abs_err_nm": {f"dt/{f}" if f > 1 else "dt":
+                                  abs(stats[f]["mean_error_nm"] - ref["mean_error_nm"]) for f in (1, 4, 8)},
     }
-    print(
-        f"[paper] vs dt/4: sigma_x rel err {res['vs_4x_finer']['sigma_x_rel_err']:.2%}, mean error diff "
-        f"{res['vs_4x_finer']['mean_error_abs_err_nm']:.3f} nm (se {b['mean_error_se_nm']:.3f})"
-    )
-    # 1000 paths: measured over a short horizon, scaled to 20 s
-    Ts_ = 0.005 if quick else 0.02
-    r1, w1 = _timed(lambda: simulate(PN, controller="paper", t_end=Ts_, n_paths=1000, seed=3, progress=False))
+    print(f"[paper] accuracy against dt/16 = {fast / 16:.3g} s (same Brownian path, 20 paths x {Tc:g} s): "
+          + ", ".join(f"{k}: sigma_x {v:+.2%}" for k, v in res["accuracy"]["sigma_x_rel_err"].items())
+          + f"; fast vs its 4x finer run: {res['accuracy']['sigma_x_rel_err_fast_vs_4x']:+.2%}")
+    # 1000 paths at the fast setting: measured over a short horizon, scaled to 20 s
+    Ts_ = 0.01 if quick else 0.05
+    r1, w1 = _timed(lambda: simulate(PN, controller="paper", t_end=Ts_, n_paths=1000, seed=3, progress=False,
+                                     dt=fast))
     res["1000_paths_20s_estimate_s"] = w1 * 20.0 / Ts_
-    print(f"[paper] 1000 paths x 20 s: {res['1000_paths_20s_estimate_s']:.0f} s (from {Ts_:g} s)")
+    print(f"[paper] 1000 paths x 20 s at the fast setting: {res['1000_paths_20s_estimate_s']:.0f} s "
+          f"(from {Ts_:g} s)")
     # the weak-noise experiment, the regime the paper's analysis assumes
     rw, ww = _timed(lambda: simulate(WN, controller="paper", t_end=T, n_paths=20, seed=1, progress=False))
-    rk, wk = _timed(
-        lambda: simulate(
-            WN,
-            controller="paper",
-            t_end=2.0 if quick else 20.0,
-            n_paths=1000,
-            seed=1,
-            progress=False,
-            save_every=0.1,
-        )
-    )
+    Tk = 0.5 if quick else 2.0
+    rk, wk = _timed(lambda: simulate(WN, controller="paper", t_end=Tk, n_paths=1000, seed=1, progress=False,
+                                     save_every=0.1))
     res["weak_noise"] = {
         "dt_s": rw.ds.attrs["dt"],
         "wall_20_paths_s": ww,
-        "wall_1000_paths_s": wk,
+        "wall_1000_paths_20s_estimate_s": wk * 20.0 / Tk,
         "t_end_s": T,
         "sigma_x_nm": rw.stationary()["sigma_x_nm"],
     }
-    print(f"[paper] weak noise: 20 paths {ww:.1f} s, 1000 paths {wk:.1f} s")
+    print(f"[paper] weak noise: 20 paths x {T:g} s {ww:.1f} s, 1000 paths x 20 s {wk * 20 / Tk:.0f} s "
+          f"(from {Tk:g} s)")
     OUT["paper"] = res
 
 
