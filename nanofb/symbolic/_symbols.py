@@ -26,8 +26,8 @@ _REAL = ("F_f0", "Dk_c", "DF_f0", "DF_f1", "DF_f2", "Dv_1", "Da", "Dphi", "theta
 PLANT_KEYS = ("k_c", "F_f0", "F_f1", "F_f2", "v_1", "a")
 #: Uncertainty keys (signed offsets; true = nominal + D).
 UNCERTAINTY_KEYS = ("Dk_c", "DF_f0", "DF_f1", "DF_f2", "Dv_1", "Da", "Dphi")
-#: Controller parameters the designer chooses.
-GAIN_KEYS = ("k_x", "k_I", "T", "gamma_ft")
+#: Controller parameters the designer chooses (gains, filter, sample period).
+GAIN_KEYS = ("k_x", "k_I", "T", "gamma_ft", "Ts")
 
 SYMBOLS: dict[str, sp.Symbol] = {}
 for _name in _POSITIVE:
