@@ -90,3 +90,25 @@ def test_path_mean_removes_the_bias_of_the_trapezoid_chord_at_the_paper_noise():
     fine = {s: _sigma_x(s, 5e-7) for s in ("exponential-trapezoid", "exponential-bridge")}
     for s in fine.values():
         assert s == pytest.approx(ref, rel=0.015)
+
+
+@pytest.mark.parametrize("v, w", [(1e-12, 2e-12), (0.0, 1e-13), (-3e-6, 5e-6), (-1e6, 2e6), (2e-5, -7e-5)])
+def test_smooth_path_mean_without_cancellation_far_below_v_r(v, w):
+    """The smooth-law path mean against the 40-digit antiderivative, down to |v|, |w| << v_r."""
+    import mpmath as mpm
+
+    from nanofb.sim._friction import SMOOTH
+
+    F0, F1, v1 = 10.0, 1.0, 1.0
+    with mpm.workdps(40):
+        vr = 2 * mpm.mpf(v1) * mpm.exp(-mpm.mpf(F0) / F1)
+
+        def G(u):
+            u = mpm.mpf(u)
+            return u * F1 * mpm.asinh(u / vr) - F1 * mpm.sqrt(u * u + vr * vr)
+
+        exact = float((G(w) - G(v)) / (mpm.mpf(w) - mpm.mpf(v)))
+    Fv, cv, c2v = fric(SMOOTH, v, F0, F1, v1, 3.0)
+    Fw = fric(SMOOTH, w, F0, F1, v1, 3.0)[0]
+    got = fric_path_mean(SMOOTH, v, w, Fv, Fw, cv, c2v, F1, v1, F0 / F1)
+    assert got == pytest.approx(exact, rel=1e-12, abs=1e-300)

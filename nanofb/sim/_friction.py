@@ -125,10 +125,10 @@ def fric_path_mean(code, v, w, Fv, Fw, cv, c2v, F1, v1, r0):
 
     ``(G(w) - G(v))/(w - v)`` with the antiderivative ``G`` in closed form
     (``v F(v) - F_f1 sqrt(v^2 + v_r^2)`` for ``smooth``, ``v F(v) - F_f1 v``
-    for ``paper``); a third-order Taylor expansion at ``v`` when ``|w - v|`` is
-    below ``1e-3 |v|`` (cancellation). ``Fv, Fw, cv, c2v`` are ``F(v), F(w),
-    F'(v), F''(v)``; ``vs`` is ``v*`` (unused here) and ``F0/F1`` is passed as
-    ``r0`` for ``v_r = 2 v_1 exp(-F_f0/F_f1)``.
+    for ``paper``); its Taylor expansion at ``v`` to second order in ``w - v``
+    when ``|w - v|`` is below ``1e-3 |v|`` (cancellation). ``Fv, Fw, cv, c2v`` are
+    ``F(v), F(w), F'(v), F''(v)``, and ``F0/F1`` is passed as ``r0`` for
+    ``v_r = 2 v_1 exp(-F_f0/F_f1)``.
     """
     return fric_path_mean_vr(code, v, w, Fv, Fw, cv, c2v, F1, path_mean_vr(v1, r0) if code == SMOOTH else 0.0)
 
@@ -150,7 +150,8 @@ def fric_path_mean_vr(code, v, w, Fv, Fw, cv, c2v, F1, vr):
     aw, av = abs(w), abs(v)
     hw = aw if vr < 1e-9 * aw else math.hypot(w, vr)
     hv = av if vr < 1e-9 * av else math.hypot(v, vr)
-    return (w * Fw - v * Fv - F1 * (hw - hv)) / d
+    # (hw - hv)/d == (w + v)/(hw + hv) since hw^2 - hv^2 = w^2 - v^2: no cancellation for |v|, |w| << vr
+    return (w * Fw - v * Fv) / d - F1 * (w + v) / (hw + hv)
 
 
 _PHI_STEP = 1.0 / 128.0
