@@ -231,7 +231,7 @@ class Controller:
         _check(self, "controller", rules)
         if self.Ts is not None:
             n = self.T / self.Ts
-            if n < 1 - 1e-9 or abs(n - round(n)) > 1e-6 * n:
+            if n < 1 - 1e-9 or abs(n - round(n)) > 1e-9 * max(n, 1.0):
                 raise DesignError(
                     "controller.Ts", f"T = {self.T:g} s must be an integer multiple of Ts = {self.Ts:g} s"
                 )
@@ -345,8 +345,15 @@ class Design:
         return out
 
     def with_gains(self, **gains: float) -> Design:
-        """Copy with controller fields replaced (``k_x``, ``k_I``, ``T``, ``gamma_ft``, ``Ts``)."""
-        return replace(self, controller=replace(self.controller, **gains))
+        """Copy with controller fields replaced (``k_x``, ``k_I``, ``T``, ``gamma_ft``, ``Ts``).
+
+        A new ``T`` without a new ``Ts`` keeps the number of samples per window ``T/Ts``
+        when ``Ts`` is set explicitly (``Ts = None`` follows ``T`` anyway).
+        """
+        c = self.controller
+        if "T" in gains and "Ts" not in gains and c.Ts is not None:
+            gains = {**gains, "Ts": c.Ts * float(gains["T"]) / c.T}
+        return replace(self, controller=replace(c, **gains))
 
     def nominal(self) -> Design:
         """Copy without the uncertainty section."""

@@ -105,3 +105,15 @@ def test_sample_period_key():
         loads_design(GOOD.replace('T = "0.1 s"', 'T = "0.1 s"\nTs = "0.3 ms"'))
     with pytest.raises(DesignError, match=r"controller\.Ts.*> 0"):
         loads_design(GOOD.replace('T = "0.1 s"', 'T = "0.1 s"\nTs = "-1 ms"'))
+
+
+def test_with_gains_keeps_samples_per_window():
+    d = PRESETS["weak-noise-fast"]
+    n = d.controller.T / d.controller.Ts
+    for T in (1e-6, 0.037, 3.0):
+        c = d.with_gains(T=T).controller
+        assert c.T == T and c.T / c.Ts == pytest.approx(n, rel=1e-12)
+    assert d.with_gains(T=0.2, Ts=1e-3).controller.Ts == 1e-3
+    assert PRESETS["paper-feedback"].with_gains(T=0.3).controller.sample_period == pytest.approx(0.003)
+    with pytest.raises(DesignError, match=r"controller\.Ts"):
+        d.with_gains(Ts=3e-7)  # 0.1 / 3e-7 is not an integer, even for a large ratio
