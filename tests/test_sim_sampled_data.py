@@ -47,17 +47,38 @@ def test_settled_map_without_integrator():
             assert not m.stable and math.isinf(m.error_variance_gain())
 
 
+@pytest.mark.parametrize("kI", [1.0, 200.0, 1000.0])
+def test_settled_map_variance_gain_with_integrator(kI):
+    """Var(e)/Var(w) against the sum of squares of the impulse response of the recursion itself.
+
+    ``e_{k+1} = -g e_k - h q_k + w_k``, ``q_k = q_{k-1} + Ts (e_{k-1} + e_k)/2``, run from a unit ``w_0``
+    (no matrix involved): ``Var e = sum_k e_k^2`` for unit white ``w``.
+    """
+    d = PAPER.with_gains(k_x=0.6 * PAPER.plant.k_c, k_I=kI)
+    m = settled_loop_map(d)
+    assert m.stable
+    g, h, Ts = 0.6, kI / PAPER.plant.k_c, d.controller.sample_period
+    e_prev, e, q, total = 0.0, 1.0, 0.0, 1.0  # e_1 = w_0 = 1
+    for _ in range(200_000):
+        q = q + 0.5 * Ts * (e_prev + e)
+        e_prev, e = e, -g * e - h * q
+        total += e * e
+        if e * e < 1e-30 and abs(q) * h < 1e-15:
+            break
+    assert m.error_variance_gain() == pytest.approx(total, rel=1e-9)
+
+
 def test_settled_map_plot_returns_axes():
     ax = settled_loop_map(PAPER).plot()
     assert ax.get_xlabel() == "Re z" and len(ax.lines) == 2
 
 
-def _per_path_log_growth(res, lo=150.0, hi=1000.0):
-    """Mean of log|e_{k+1}/e_k| per path over samples with lo < |e_k| < hi."""
+def _per_path_log_growth(res, radius, lo=100.0, hi=1000.0):
+    """Mean of log|e_{k+1}/e_k| per path over samples with lo < |e_k| < hi/radius (so |e_{k+1}| < ~hi)."""
     e = np.abs((res.ds["x"] - res.ds["x_star"]).values)
     out = []
     for row in e:
-        k = np.flatnonzero((row[:-1] > lo) & (row[:-1] < hi) & np.isfinite(row[1:]))
+        k = np.flatnonzero((row[:-1] > lo) & (row[:-1] < hi / radius) & np.isfinite(row[1:]))
         if k.size:
             out.append(np.mean(np.log(row[k + 1] / row[k])))
     return np.array(out)
@@ -66,15 +87,16 @@ def _per_path_log_growth(res, lo=150.0, hi=1000.0):
 def test_hot_tip_ideal_loop_diverges_at_the_settled_map_rate():
     """Paper noise, ``ideal`` estimator, k_x = 2 k_c: |e| grows by the predicted factor per sample.
 
-    The window 150 nm < |e| < 1000 nm is far above the settling noise (~40 nm) and below the amplitude
-    (~1800 nm) at which Coulomb friction no longer stops the ringing within a sample. Tolerance: 4 standard
-    errors of the mean of the per-path mean log growth (paths are independent).
+    The window 100 nm < |e_k| < 1000 nm / (predicted growth), chosen from the prediction and not from the
+    outcome, is above the settling noise (~40 nm), and keeps |e_{k+1}| below the amplitude (~1800 nm) at
+    which Coulomb friction no longer stops the ringing within a sample. Tolerance: 4 standard errors of the
+    mean of the per-path mean log growth (paths are independent).
     """
     d = PAPER.with_gains(k_x=2.0 * PAPER.plant.k_c)
     pred = settled_loop_map(d)
     res = simulate(d, controller="ideal", t_end=0.06, n_paths=16, seed=3, progress=False, save_every=1e-3)
     assert res.status_counts().get("diverged", 0) == 16  # every path is stopped and flagged, none hidden
-    lg = _per_path_log_growth(res)
+    lg = _per_path_log_growth(res, pred.spectral_radius)
     assert lg.size >= 10
     se = lg.std(ddof=1) / math.sqrt(lg.size)
     assert abs(lg.mean() - math.log(pred.spectral_radius)) < 4.0 * se + 1e-12
@@ -87,9 +109,9 @@ def test_hot_tip_ideal_loop_variance_ratio_matches_settled_map():
     ratio (delta method on the per-path variances of independent paths).
     """
     out = {}
-    for g in (0.25, 0.75):
+    for g, seed in ((0.25, 11), (0.75, 12)):  # independent seeds: the delta-method s.e. assumes it
         d = PAPER.with_gains(k_x=g * PAPER.plant.k_c)
-        res = simulate(d, controller="ideal", t_end=0.3, n_paths=10, seed=11, progress=False,
+        res = simulate(d, controller="ideal", t_end=0.3, n_paths=10, seed=seed, progress=False,
                        save_every=1e-3)
         assert res.status_counts() == {"ok": 10}
         e = (res.ds["x"] - res.ds["x_star"]).values[:, 50:]

@@ -14,6 +14,7 @@ from . import _figures
 from ._claims import PAPER_CLAIMS, Claim
 from ._metrics import linear_prediction, stick_slip
 from ._runs import Runner, RunSettings
+from ._sampled_section import HOT_TIP_GAINS
 
 __all__ = ["Row", "Reproduction", "reproduce", "ESTIMATORS", "printed_match"]
 
@@ -297,14 +298,17 @@ def _rows(fb, unc, checks, slip, stats, stats_unc, settings) -> list[Row]:
 
 def _sampled_conclusions(extra: dict) -> list[str]:
     hot = extra["hot_tip"]
-    paper_g = max(hot)
-    parts = [f"k_x = {g:g} k_c: predicted {v['predicted_radius']:.3g}, measured {v['measured_growth']:.3g}"
-             for g, v in hot.items() if v["measured_growth"] is not None and v["predicted_radius"] > 1]
+    paper_g = HOT_TIP_GAINS[0]  # the paper's k_x / k_c
+    v = hot[paper_g]
+    parts = [f"k_x = {g:g} k_c: predicted {h['predicted_radius']:.3g}, measured {h['measured_growth']:.3g}"
+             for g, h in hot.items() if h["measured_growth"] is not None]
+    diverged = v["status"].get("diverged", 0)
+    verb = "diverge" if diverged else "do not diverge here, although"
     return [
-        "Sampled data: position-passing estimators (`ideal`, `analysis`) diverge at the paper's noise "
-        f"because the hot tip settles within a sample and the loop map grows by k_x/k_c = "
-        f"{hot[paper_g]['predicted_radius']:.3g} per sample ({'; '.join(parts)}). The held lattice "
-        f"feed-forward drifts by {extra['sampled_lattice_feedforward_ratio']:.3g} F_f1 per sample "
+        f"Sampled data: position-passing estimators (`ideal`, `analysis`) {verb} at the paper's noise: "
+        "the hot tip settles within a sample, and the loop map grows by k_x/k_c = "
+        f"{v['predicted_radius']:.3g} per sample ({'; '.join(parts) or 'growth not measurable'}). The held "
+        f"lattice feed-forward drifts by {extra['sampled_lattice_feedforward_ratio']:.3g} F_f1 per sample "
         "(`sampled_lattice_feedforward`)."
     ]
 

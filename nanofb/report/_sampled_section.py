@@ -15,22 +15,30 @@ __all__ = ["sampled_data_section", "log_growth_per_sample", "HOT_TIP_GAINS"]
 
 #: Proportional gains (in units of k_c) at which the hot-tip loop is demonstrated.
 HOT_TIP_GAINS = (5.0, 2.0, 0.5)
+#: Paths of each hot-tip run (60 samples).
+HOT_TIP_PATHS = 16
 
 
-def log_growth_per_sample(res: Any, *, lo: float = 150.0, hi: float = 1000.0) -> tuple[float, float, int]:
-    """Mean and standard error of ``log|e_{k+1}/e_k|`` over paths, samples with ``lo < |e_k| < hi`` [nm].
+def log_growth_per_sample(
+    res: Any, radius: float, *, lo: float = 100.0, hi: float = 1000.0
+) -> tuple[float | None, float | None, int]:
+    """Mean and standard error over paths of ``log|e_{k+1}/e_k|``, for ``lo < |e_k| < hi/radius`` [nm].
 
-    Needs a run saved at every controller sample. Returns ``(mean, se, n_paths_used)``; ``nan``
-    where fewer than two paths have such samples.
+    The window is chosen from the predicted growth ``radius`` (never from the outcome), so that
+    ``|e_{k+1}|`` stays below ``hi``, under the ~1800 nm beyond which Coulomb friction no longer
+    stops the ringing within a sample, and ``|e_k|`` stays above the ~40 nm settling noise.
+    Needs a run saved at every controller sample. Returns ``(mean, se, n_paths_used)``, with
+    ``None`` where fewer than two paths have such samples.
     """
     e = np.abs((res.ds["x"] - res.ds["x_star"]).values)
+    top = hi / max(radius, 1.0)
     per_path = []
     for row in e:
-        k = np.flatnonzero((row[:-1] > lo) & (row[:-1] < hi) & np.isfinite(row[1:]))
+        k = np.flatnonzero((row[:-1] > lo) & (row[:-1] < top) & np.isfinite(row[1:]))
         if k.size:
             per_path.append(float(np.mean(np.log(row[k + 1] / row[k]))))
     if len(per_path) < 2:
-        return math.nan, math.nan, len(per_path)
+        return None, None, len(per_path)
     arr = np.array(per_path)
     return float(arr.mean()), float(arr.std(ddof=1) / math.sqrt(arr.size)), arr.size
 
@@ -54,13 +62,15 @@ def sampled_data_section(fb: Design, runner: Any) -> tuple[str, dict]:
     for g in HOT_TIP_GAINS:
         d = replace(fb.with_gains(k_x=g * fb.plant.k_c), name=f"{fb.name}-kx{g:g}kc")
         pred = settled_loop_map(d)
-        res = runner.run(d, "ideal", n_paths=8, t_end=60 * Ts, save_every=Ts)
-        mean, se, used = log_growth_per_sample(res)
+        res = runner.run(d, "ideal", n_paths=HOT_TIP_PATHS, t_end=60 * Ts, save_every=Ts)
         counts = res.status_counts()
-        measured = (f"{math.exp(mean):.3g} (log s.e. {se:.2g}, {used} paths)" if math.isfinite(mean)
+        mean, se, used = (log_growth_per_sample(res, pred.spectral_radius) if not pred.stable
+                          else (None, None, 0))
+        measured = (f"{math.exp(mean):.3g} (log s.e. {se:.2g}, {used} paths)" if mean is not None
                     else "no samples in the window")
-        numbers[g] = {"predicted_radius": pred.spectral_radius, "measured_growth": math.exp(mean)
-                      if math.isfinite(mean) else None, "log_se": se, "status": counts}
+        numbers[g] = {"predicted_radius": pred.spectral_radius,
+                      "measured_growth": math.exp(mean) if mean is not None else None,
+                      "log_se": se, "status": counts}
         rows.append([f"{g:g} k_c", f"{pred.spectral_radius:.3g}", "yes" if pred.stable else "no",
                      measured if not pred.stable else "-",
                      ", ".join(f"{k}: {v}" for k, v in sorted(counts.items()))])
@@ -83,9 +93,10 @@ def sampled_data_section(fb: Design, runner: Any) -> tuple[str, dict]:
         "why `ideal` and `analysis` diverge at the paper's gains in the runs above. The `paper` estimator "
         "reads the filtered force instead, which the settled tip holds constant.",
         "",
-        "Short `ideal` runs at the paper's noise (8 paths, 60 samples), growth of |e| per sample measured "
-        "where 150 nm < |e| < 1000 nm. Above ~1800 nm, Coulomb friction no longer stops the ringing "
-        "within a sample, and the growth exceeds the prediction:",
+        f"Short `ideal` runs at the paper's noise ({HOT_TIP_PATHS} paths, 60 samples). The growth of |e| "
+        "per sample is measured where 100 nm < |e_k| < 1000 nm / (predicted growth): above the ~40 nm "
+        "settling noise, and below the ~1800 nm at which Coulomb friction no longer stops the ringing "
+        "within a sample:",
         "",
         md_table(["k_x", "settled-map spectral radius", "stable", "measured growth / sample",
                   "path status"], rows),
