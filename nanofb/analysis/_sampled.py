@@ -16,7 +16,10 @@ the settled plant ``x_{k+1} = u_k - F_hot/k_c + w_k`` gives, with ``g = k_x/k_c`
 
     e_{k+1} = -(g + h Ts/2) e_k - h r_k + c + w_k,    r_{k+1} = r_k + Ts e_k,
 
-characteristic polynomial ``z^2 + (g - 1 + h Ts/2) z + h Ts/2 - g``: for ``h Ts << 1`` the
+where ``c`` collects the constant feed-forward terms and ``w_k`` the settling noise together with
+the lattice feed-forward ``F_f2 sin(2 pi x_k/a)/k_c``, bounded and nearly white for a hot tip that
+crosses many lattice periods per sample. Characteristic polynomial
+``z^2 + (g - 1 + h Ts/2) z + h Ts/2 - g``: for ``h Ts << 1`` the
 eigenvalues are ``~ -g`` and ``~ 1 - h Ts/(1 + g)``, so the loop diverges, growing by ``k_x/k_c``
 per sample, as soon as ``k_x > k_c`` (paper: 5). The force-based ``paper`` estimator is not
 covered: its ``xhat`` comes from the filtered force, which the settled tip holds at ``F_hot``.
