@@ -38,15 +38,16 @@ def test_report_files_and_structure(repro):
 
 def test_sampled_data_numbers_are_the_librarys(repro):
     from nanofb.analysis import settled_loop_map
+    from nanofb.report._sampled_section import HOT_TIP_PATHS
 
     fb = PRESETS["paper-feedback"]
     extra = repro.extra["sampled_data"]
     for g, v in extra["hot_tip"].items():
         assert v["predicted_radius"] == settled_loop_map(fb.with_gains(k_x=g * fb.plant.k_c)).spectral_radius
         if v["predicted_radius"] > 1:
-            assert v["status"] == {"diverged": 8}  # stopped and flagged, never a NaN in the report
+            assert v["status"] == {"diverged": HOT_TIP_PATHS}  # stopped and flagged, no NaN in the report
         else:
-            assert v["status"] == {"ok": 8}
+            assert v["status"] == {"ok": HOT_TIP_PATHS}
     assert extra["sampled_lattice_feedforward_ratio"] == check_design(fb)["sampled_lattice_feedforward"].ratio
     sim = repro.extra["weak_noise"]["sim"]
     assert set(sim) == {"weak-noise", "weak-noise-fast"}
