@@ -19,8 +19,11 @@ intervals (zero-order hold, as between two samples of the feedback run).
 
 ``--check`` runs every kernel call of twelve short ``simulate`` runs (both noise levels, refinement,
 friction laws, all schemes, the overdamped model) through both kernels on the same inputs and prints
-the largest relative difference of the outputs (measured 0: the optimization only removed
-recomputation, results are bit-identical).
+the largest relative difference of the outputs. Against 0049345 the optimized kernel of 0a489ab gave
+exactly 0 (it only removed recomputation). The later cancellation-free path-mean chord changes the
+friction at rounding level (up to ~1e-6 relative at |v| << v_r). The paper-noise paths, whose
+refinement decisions have thresholds, then diverge chaotically, so today's kernel differs from
+0049345 on those cases (``--baseline 0a489ab`` shows the same).
 
 Run: ``python benchmarks/bench_sim_step.py [--baseline REV] [--paths 20] [--repeat 5] [--quick]
 [--paper 2] [--check]``.

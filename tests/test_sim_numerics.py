@@ -11,7 +11,7 @@ from scipy.linalg import expm
 from nanofb.sim import FRICTION_LAWS, friction_force, smooth_tolerance
 from nanofb.sim._friction import fric_inv
 from nanofb.sim._kernel import _base_increment
-from nanofb.sim._ou2 import WORK_LEN, ou2_coeffs
+from nanofb.sim._ou2 import ou2_coeffs
 from nanofb.sim._rng import normals, seed_key
 
 # ---------------------------------------------------------------- random numbers
@@ -89,10 +89,9 @@ _CASES += [(h, 1.0, 2 * math.sqrt(M) * (1 + s * r)) for h in (1e-7, 1e-5, 1e-3)
 
 
 def test_ou2_coefficients_all_regimes():
-    work = np.empty((2, WORK_LEN))
     worst = 0.0
     for h, K, c in _CASES:
-        got = ou2_coeffs(h, K, c, M, work)
+        got = ou2_coeffs(h, K, c, M)
         if got[5] > 30:  # growth e^30 in one step: refused by design
             continue
         ref = _reference(h, K, c, M)
@@ -105,8 +104,7 @@ def test_ou2_coefficients_against_matrix_exponential():
     # independent route: phi1 from the exponential of the augmented matrix, covariance by
     # Van Loan's block exponential, in a regime where both are well conditioned
     h, K, c = 2e-6, 1.0, 3e-5
-    work = np.empty((2, WORK_LEN))
-    al, be, w, jxx, jvv, _ = ou2_coeffs(h, K, c, M, work)
+    al, be, w, jxx, jvv, _ = ou2_coeffs(h, K, c, M)
     A = np.array([[0.0, 1.0], [-K / M, -c / M]]) * h
     aug = np.zeros((4, 4))
     aug[:2, :2], aug[:2, 2:] = A, np.eye(2)

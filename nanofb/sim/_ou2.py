@@ -141,27 +141,16 @@ def _sinhc_cosh(d2):
 
 
 @njit(cache=True, error_model="numpy")
-def ou2_coeffs(h, K, c, m, work):
+def ou2_coeffs(h, K, c, m):
     """Coefficients ``(alpha, beta, w, Jxx, Jvv, mu_max)`` of a step (see module doc).
-
-    ``work`` is a float64 scratch array of shape ``(2, WORK_LEN)``.
 
     ``c >= 0`` is the friction slope, ``K`` the stiffness (any sign), ``m > 0``.
     ``mu_max`` is the largest real part of an eigenvalue of ``hA``; when it
     exceeds :data:`MU_MAX` the other values are not computed (zeros).
-    """
-    al, be, w, jxx, jvv, mu, done = _ou2_separated(h, K, c, m)
-    if done:
-        return al, be, w, jxx, jvv, mu
-    return _ou2_series(h, K, c, m, work)
 
-
-@njit(cache=True, error_model="numpy")
-def ou2_coeffs_kernel(h, K, c, m):
-    """:func:`ou2_coeffs` without a scratch argument (the kernel's form).
-
-    An array argument costs two atomic reference-count updates per call; the
-    rare nearly-equal-eigenvalue branch allocates its scratch space instead.
+    No scratch argument: an array argument costs two atomic reference-count
+    updates per call, so the rare nearly-equal-eigenvalue branch allocates its
+    own scratch space.
     """
     al, be, w, jxx, jvv, mu, done = _ou2_separated(h, K, c, m)
     if done:

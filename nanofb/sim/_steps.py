@@ -35,7 +35,7 @@ from ._friction import (
     path_mean_vr,
     smooth_vr,
 )
-from ._ou2 import MU_MAX, ou2_coeffs_kernel, phi1_real
+from ._ou2 import MU_MAX, ou2_coeffs, phi1_real
 
 # float parameter slots
 FP_KC, FP_M, FP_F0, FP_F1, FP_F2, FP_V1, FP_A, FP_DPHI, FP_SIG, FP_VS = range(10)
@@ -110,7 +110,7 @@ def _criteria(v, dx, dv, vref, qx, qv, h, fp):
 @njit(cache=True, error_model="numpy")
 def _lin_step(h, K, cr, m, bx, bv, sm):
     """Mean (incl. the dW coefficients) and residual factors of the linearized step."""
-    al, be, w, jxx, jvv, mu = ou2_coeffs_kernel(h, K, cr, m)
+    al, be, w, jxx, jvv, mu = ou2_coeffs(h, K, cr, m)
     if mu > MU_MAX:
         return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False
     s = -0.5 * h * cr / m
