@@ -117,6 +117,16 @@ class DesignError(ValueError):
         return DesignError(self.key, self.problem, file)
 
 
+def integer_ratio(value: float, unit: float) -> int | None:
+    """``value / unit`` when it is a positive integer to ``1e-9`` relative, else ``None``.
+
+    The one test of "a positive multiple of" used for ``T/Ts``, ``Ts/dt``, ``t_end/Ts``, ...
+    """
+    n = value / unit
+    k = int(round(n))
+    return k if k >= 1 and abs(n - k) <= 1e-9 * max(n, 1.0) else None
+
+
 def _check(obj: Any, section: str, rules: dict[str, str]) -> None:
     """Validate float fields of a dataclass: finite and by rule."""
     for f in fields(obj):
@@ -229,10 +239,8 @@ class Controller:
         if self.Ts is not None:
             rules["Ts"] = "positive"
         _check(self, "controller", rules)
-        if self.Ts is not None:
-            n = self.T / self.Ts
-            if n < 1 - 1e-9 or abs(n - round(n)) > 1e-9 * max(n, 1.0):
-                raise DesignError(
+        if self.Ts is not None and integer_ratio(self.T, self.Ts) is None:
+            raise DesignError(
                     "controller.Ts", f"T = {self.T:g} s must be an integer multiple of Ts = {self.Ts:g} s"
                 )
 

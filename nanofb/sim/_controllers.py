@@ -47,7 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._params import Design, DesignError
+from .._params import Design, DesignError, integer_ratio
 from ._loop import loop_root_count, nearest_roots
 
 __all__ = [
@@ -162,10 +162,10 @@ class PaperEstimator(Estimator):
             raise ValueError(f"unknown loop rule {rule!r}; known: solve, zoh")
         self.rule = rule
         c = design.controller
-        n = c.T / Ts
-        self.N = int(round(n))
-        if self.N < 1 or abs(n - self.N) > 1e-9 * n:
+        N = integer_ratio(c.T, Ts)
+        if N is None:
             raise DesignError("controller.T", f"the window T = {c.T:g} s must be a multiple of Ts = {Ts:g} s")
+        self.N = N
         g = c.gamma_ft
         self.r = math.exp(-g * Ts)
         self.rN = self.r**self.N

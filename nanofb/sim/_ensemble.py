@@ -9,7 +9,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .._params import Design, DesignError
+from .._params import Design, DesignError, integer_ratio
 from ._controllers import CONTROLLERS, Controller, Measurement, PaperEstimator, SampledController
 from ._friction import FRICTION_LAWS
 from ._integrators import INTEGRATORS, MODELS, StepControl
@@ -61,9 +61,8 @@ _PARALLEL_MIN_STEPS = 200
 
 
 def _multiple(value: float, unit: float, key: str, what: str) -> int:
-    n = value / unit
-    k = int(round(n))
-    if k < 1 or abs(n - k) > 1e-9 * max(n, 1.0):
+    k = integer_ratio(value, unit)
+    if k is None:
         raise DesignError(key, f"{what} = {value:g} s must be a positive multiple of {unit:g} s")
     return k
 
