@@ -241,8 +241,8 @@ class Controller:
         _check(self, "controller", rules)
         if self.Ts is not None and integer_ratio(self.T, self.Ts) is None:
             raise DesignError(
-                    "controller.Ts", f"T = {self.T:g} s must be an integer multiple of Ts = {self.Ts:g} s"
-                )
+                "controller.Ts", f"T = {self.T:g} s must be an integer multiple of Ts = {self.Ts:g} s"
+            )
 
     @property
     def sample_period(self) -> float:
