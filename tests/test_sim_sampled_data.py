@@ -18,6 +18,7 @@ from nanofb import PRESETS
 from nanofb.analysis import settled_loop_map
 from nanofb.check import check_design
 from nanofb.report._metrics import linear_prediction
+from nanofb.report._sampled_section import log_growth_per_sample
 from nanofb.sim import simulate
 from nanofb.symbolic import numeric_function, zoh_lattice_force_error
 
@@ -73,17 +74,6 @@ def test_settled_map_plot_returns_axes():
     assert ax.get_xlabel() == "Re z" and len(ax.lines) == 2
 
 
-def _per_path_log_growth(res, radius, lo=100.0, hi=1000.0):
-    """Mean of log|e_{k+1}/e_k| per path over samples with lo < |e_k| < hi/radius (so |e_{k+1}| < ~hi)."""
-    e = np.abs((res.ds["x"] - res.ds["x_star"]).values)
-    out = []
-    for row in e:
-        k = np.flatnonzero((row[:-1] > lo) & (row[:-1] < hi / radius) & np.isfinite(row[1:]))
-        if k.size:
-            out.append(np.mean(np.log(row[k + 1] / row[k])))
-    return np.array(out)
-
-
 def test_hot_tip_ideal_loop_diverges_at_the_settled_map_rate():
     """Paper noise, ``ideal`` estimator, k_x = 2 k_c: |e| grows by the predicted factor per sample.
 
@@ -96,10 +86,9 @@ def test_hot_tip_ideal_loop_diverges_at_the_settled_map_rate():
     pred = settled_loop_map(d)
     res = simulate(d, controller="ideal", t_end=0.06, n_paths=16, seed=3, progress=False, save_every=1e-3)
     assert res.status_counts().get("diverged", 0) == 16  # every path is stopped and flagged, none hidden
-    lg = _per_path_log_growth(res, pred.spectral_radius)
-    assert lg.size >= 10
-    se = lg.std(ddof=1) / math.sqrt(lg.size)
-    assert abs(lg.mean() - math.log(pred.spectral_radius)) < 4.0 * se + 1e-12
+    mean, se, used = log_growth_per_sample(res, pred.spectral_radius)
+    assert used >= 10
+    assert abs(mean - math.log(pred.spectral_radius)) < 4.0 * se + 1e-12
 
 
 def test_hot_tip_ideal_loop_variance_ratio_matches_settled_map():

@@ -103,14 +103,15 @@ class Runner:
             return self._cache[key]
         s = self.settings
         t_end = s.t_end if t_end is None else t_end
+        if save_every is None:
+            save_every = s.save_every if s.save_every is not None else output_interval(design, t_end)
         res = simulate(
             design,
             controller=controller,
             t_end=t_end,
             n_paths=s.n_paths if n_paths is None else n_paths,
             seed=s.seed,
-            save_every=(save_every if save_every is not None
-                        else s.save_every if s.save_every is not None else output_interval(design, t_end)),
+            save_every=save_every,
             progress=self.progress,
         )
         self._cache[key] = res

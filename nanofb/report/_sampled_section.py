@@ -74,7 +74,7 @@ def sampled_data_section(fb: Design, runner: Any) -> tuple[str, dict]:
         rows.append([f"{g:g} k_c", f"{pred.spectral_radius:.3g}", "yes" if pred.stable else "no",
                      measured if not pred.stable else "-",
                      ", ".join(f"{k}: {v}" for k, v in sorted(counts.items()))])
-    ff = {c.name: c for c in check_design(fb).conditions}["sampled_lattice_feedforward"]
+    ff = check_design(fb)["sampled_lattice_feedforward"]
     md = [
         "## Sampled-data effects (the analysis is in continuous time)",
         "",

@@ -111,7 +111,7 @@ def weak_noise_section(designs: Design | tuple[Design, ...], runner: Any) -> tup
     chk = {c.name: c for c in check_design(design).conditions}
     rows, numbers, ok = [], {}, []
     for d in designs:
-        ff = {c.name: c for c in check_design(d).conditions}["sampled_lattice_feedforward"].ratio
+        ff = check_design(d)["sampled_lattice_feedforward"].ratio
         numbers[d.name] = {}
         label = f"{d.name} (Ts = {d.controller.sample_period:g} s, ff ratio {ff:.3g})"
         for name in WEAK_NOISE_CONTROLLERS:
