@@ -129,9 +129,16 @@ class KalmanCoefficients:
             sin, cos = np.sin(ph), np.cos(ph)
         f0 = self.k_c * (u_prev - xs_prev) - self.F_mean - self.F_f2 * sin
         f1 = -(self.k_c + (2.0 * math.pi / self.a) * self.F_f2 * cos) * self.v_star
-        zp = self.Phi @ z + self.Gamma[:, None] * f0 + self.Ramp[:, None] * f1
+        # Phi z summed over j = 0 .. n-1 in order, elementwise: not a BLAS product, whose rounding
+        # (FMA, blocking) depends on the library and on the number of paths; the compiled kernel
+        # (nanofb.sim._kestimators) performs these same operations
+        col = (slice(None),) + (None,) * (np.ndim(z) - 1)
+        pz = self.Phi[:, 0][col] * z[0]
+        for j in range(1, self.n_states):
+            pz = pz + self.Phi[:, j][col] * z[j]
+        zp = pz + self.Gamma[col] * f0 + self.Ramp[col] * f1
         innov = (y - xs + 0.5 * vT) - zp[2] / self.Ts
-        zn = zp + self.L[:, None] * innov
+        zn = zp + self.L[col] * innov
         return zn, xs + zn[0]
 
 

@@ -29,6 +29,7 @@ from ._controllers import (
 from ._estimators_py import DirectEstimator, KalmanEstimator
 from ._kbuiltins import BUILTIN_COMPILED
 from ._kcontrol import CompiledController
+from ._kestimators import ESTIMATOR_COMPILED
 
 __all__ = ["ControllerEntry", "CONTROLLERS", "BUILTIN_CONTROLLERS", "register_controller",
            "controller_factory", "design_controller", "ESTIMATOR_CONTROLLERS"]
@@ -107,7 +108,7 @@ ESTIMATOR_CONTROLLERS: dict[str, ControllerFactory] = {
 
 #: Controllers by name (the ``controller`` parameter of :func:`~nanofb.sim.simulate`).
 CONTROLLERS: dict[str, ControllerEntry] = {
-    name: ControllerEntry(name, compiled=BUILTIN_COMPILED.get(name), python=factory)
+    name: ControllerEntry(name, compiled={**BUILTIN_COMPILED, **ESTIMATOR_COMPILED}[name], python=factory)
     for name, factory in {**PYTHON_CONTROLLERS, **ESTIMATOR_CONTROLLERS}.items()
 }
 #: Names that :func:`register_controller` refuses to replace.
