@@ -146,11 +146,18 @@ class DesignError(ValueError):
 
     def _text(self) -> str:
         where = f"{self.file}: " if self.file else ""
-        return f"{where}{self.key}: {self.problem}"
+        return _one_line(f"{where}{self.key}: {self.problem}")
 
     def with_file(self, file: str) -> DesignError:
         """Return the same error attributed to ``file``."""
         return DesignError(self.key, self.problem, file)
+
+
+def _one_line(text: str) -> str:
+    """``text`` with line breaks and other control characters escaped, so that it prints as one line."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 def integer_ratio(value: float, unit: float) -> int | None:

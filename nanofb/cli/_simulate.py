@@ -8,7 +8,7 @@ import math
 
 from .._inputs import resolve_design
 from .._params import DesignError
-from . import UsageError
+from . import UsageError, check_output
 
 __all__ = ["register", "run"]
 
@@ -89,6 +89,8 @@ def register(subparsers) -> None:
                    "without (default: in this process)")
     p.add_argument("--chunk-paths", type=_positive(int), default=None, metavar="N",
                    help="paths per Dask task (default: one chunk per worker thread); needs --scheduler")
+    p.add_argument("--force", action="store_true",
+                   help="run even when the cost pre-flight finds the run absurdly long or large")
     p.set_defaults(func=run)
 
 
@@ -116,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
         except DesignError as exc:
             raise UsageError(f"--scheduler: {exc.problem}") from None
         dask_kw = {"scheduler": args.scheduler, "chunk_paths": args.chunk_paths}
+    check_output(args.output, "-o")
     design = resolve_design(args.design)
     try:
         res = simulate(
@@ -131,6 +134,7 @@ def run(args: argparse.Namespace) -> int:
             friction=args.friction,
             scheme=args.scheme,
             progress=not (args.no_progress or args.json),
+            force=args.force,
             **dask_kw,
         )
     except DesignError as exc:
@@ -151,6 +155,9 @@ def run(args: argparse.Namespace) -> int:
         st = summary["stationary"]
         print(f"{summary['paths']} paths, {summary['t_end_s']:g} s, status {summary['status']}, "
               f"wall {summary['wall_time_s']:.2f} s")
+        if summary["status"].get("unresolved"):
+            print("unresolved: a path exhausted the step refinement (diverging, or dynamics faster than "
+                  "--dt: a finer --dt raises the limit; docs/simulator.md, Limits)")
         if "error" not in st:
             print(f"stationary {st['window_s'][0]:g}-{st['window_s'][1]:g} s: mean error "
                   f"{st['mean_error_m'] * 1e9:.4g} nm (se {st['mean_error_se_m'] * 1e9:.2g} nm), "

@@ -15,6 +15,7 @@ from ._controllers import PythonController as PythonController
 from ._controllers import SampledController as SampledController
 from ._controllers import loop_root_count as loop_root_count
 from ._ensemble import simulate as simulate
+from ._ensemble import simulation_cost as simulation_cost
 from ._estimators_py import DirectEstimator as DirectEstimator
 from ._estimators_py import KalmanEstimator as KalmanEstimator
 from ._friction import FRICTION_LAWS as FRICTION_LAWS
@@ -25,6 +26,7 @@ from ._integrators import MODELS as MODELS
 from ._integrators import SCHEMES as SCHEMES
 from ._integrators import Scheme as Scheme
 from ._integrators import StepControl as StepControl
+from ._jit import caching_disabled as caching_disabled
 from ._kcontrol import INIT_SIG as INIT_SIG
 from ._kcontrol import N_LAW_P as N_LAW_P
 from ._kcontrol import N_LAW_S as N_LAW_S
@@ -39,17 +41,24 @@ from ._langevin_ref import Oscillator as Oscillator
 from ._langevin_ref import run_scheme as run_scheme
 from ._langevin_ref import scheme_law as scheme_law
 from ._langevin_ref import zoh_loop_law as zoh_loop_law
+from ._preflight import RunCost as RunCost
+from ._preflight import check_cost as check_cost
 from ._registry import CONTROLLERS as CONTROLLERS
 from ._registry import ControllerEntry as ControllerEntry
 from ._registry import controller_factory as controller_factory
 from ._registry import design_controller as design_controller
 from ._registry import register_controller as register_controller
+from ._result import MIN_STATIONARY_PATHS as MIN_STATIONARY_PATHS
 from ._result import REASONS as REASONS
 from ._result import SimPlot as SimPlot
 from ._result import SimResult as SimResult
 
 __all__ = [
     "simulate",
+    "simulation_cost",
+    "check_cost",
+    "RunCost",
+    "caching_disabled",
     "SimResult",
     "SimPlot",
     "CONTROLLERS",
@@ -57,6 +66,7 @@ __all__ = [
     "MODELS",
     "SCHEMES",
     "REASONS",
+    "MIN_STATIONARY_PATHS",
     "StepControl",
     "Scheme",
     "FrictionLaw",

@@ -35,6 +35,7 @@ from ._kernel import (
     advance_serial,
     workspace,
 )
+from ._preflight import WINDOW_CONTROLLERS, RunCost, RunGuard, check_cost, default_stride, run_cost
 from ._registry import CONTROLLERS, ControllerEntry
 from ._result import SimResult, build_dataset
 from ._step_choice import choose_step, default_dt
@@ -68,7 +69,7 @@ from ._steps import (
     slaved_velocity,
 )
 
-__all__ = ["simulate", "default_dt"]
+__all__ = ["simulate", "default_dt", "simulation_cost"]
 
 #: Base steps per kernel call above which paths are integrated in parallel (Python controllers).
 _PARALLEL_MIN_STEPS = 200
@@ -117,6 +118,7 @@ def simulate(
     scheduler: Any = None,
     chunk_paths: int | None = None,
     controller_impl: str = "auto",
+    force: bool = False,
 ) -> SimResult:
     """Simulate an ensemble of paths of the plant under a sampled-data controller.
 
@@ -179,11 +181,20 @@ def simulate(
         ``auto`` (default): the compiled implementation where the controller has one, else
         its Python one; ``compiled`` or ``python`` to insist (the built-ins have both; their
         Python versions are the reference implementations, identical in arithmetic).
+    force : bool
+        Run even when the cost pre-flight (:func:`simulation_cost`, limits in
+        :mod:`nanofb._config`) finds the run absurdly long or large.
 
     Returns
     -------
     SimResult
         The ensemble, backed by an :class:`xarray.Dataset`.
+
+    Raises
+    ------
+    CostError
+        The estimated (or, while running, the measured) cost exceeds the limits
+        and ``force`` is false.
     """
     if not isinstance(design, Design):
         raise TypeError(f"design must be a Design, got {type(design).__name__}")
@@ -236,8 +247,12 @@ def simulate(
         raise DesignError("brownian_dt", f"must be dt * 2**b for an integer b >= 0 (dt = {dt:g} s)")
     if base + step.max_level > 60:
         raise DesignError("step.max_level", "brownian_dt/dt and max_level together exceed 60 levels")
+    label = f"simulate {design.name} ({controller})"
+    cost = _cost(design, label, controller, n_paths, float(t_end), Ts, dt,
+                 None if save_every is None else float(save_every), feedback=_feedback(entry, cc, controller))
+    check_cost(cost, force=force, progress=progress)
     stride = (_multiple(float(save_every), Ts, "save_every", "save_every") if save_every is not None
-              else max(1, int(round(n_samples / 1000))))
+              else default_stride(n_samples))
     if n_samples % stride:
         raise DesignError("save_every", f"t_end = {t_end:g} s must be a multiple of save_every")
     n_save = n_samples // stride + 1
@@ -288,18 +303,19 @@ def simulate(
         print(note, file=sys.stderr, flush=True)
     desc = f"simulate {controller}" + (" (Python controller, slow path)" if cc is None else "")
     bar = open_progress_bar(total=n_samples, desc=desc, enabled=progress, unit="sample")
+    guard = RunGuard(label, n_samples, force=force, progress=progress)
     wall0 = time.perf_counter()
     if cc is not None:
         block = stride * max(1, -(-n_samples // (_BLOCKS * stride)))
         state = run_compiled(cc, params, n_state, x=x, v=v, status=status, tfail=tfail, counts=counts, fp=fp,
                              ip=ip, Ts=Ts, stride=stride, n_samples=n_samples, out=out, ws=ws, wi=wi,
-                             block=block, v_init=v_init, bar=bar)
+                             block=block, v_init=v_init, bar=bar, guard=guard)
         report = cc.report(state, params) if cc.report is not None else {}
         info_extra = cc.info(design, Ts=Ts, **entry.kwargs) if cc.info is not None else {}
     else:
         report = _run_python(ctrl, x=x, v=v, status=status, tfail=tfail, counts=counts, fp=fp, ip=ip, Ts=Ts,
                              n_sub=n_sub, stride=stride, n_samples=n_samples, out=out, ws=ws, wi=wi,
-                             v_init=v_init, bar=bar)
+                             v_init=v_init, bar=bar, guard=guard)
         info_extra = _python_info(ctrl)
     bar.close()
     wall = time.perf_counter() - wall0
@@ -369,7 +385,7 @@ def _feedback(entry: ControllerEntry, cc: CompiledController | None, name: str) 
 
 
 def _run_python(ctrl: PythonController, *, x, v, status, tfail, counts, fp, ip, Ts, n_sub, stride, n_samples,
-                out, ws, wi, v_init, bar) -> dict:
+                out, ws, wi, v_init, bar, guard) -> dict:
     """The slow path: the kernel integrates each sample interval, the Python controller runs in between."""
     P = x.shape[0]
     fint = np.zeros(P)
@@ -400,6 +416,7 @@ def _run_python(ctrl: PythonController, *, x, v, status, tfail, counts, fp, ip, 
                 x_prev = x.copy()
             if (k + 1) % step_size == 0:
                 bar.update(step_size)
+            guard.tick(k + 1)
     else:
         for i in range(1, n_samples // stride + 1):
             k = (i - 1) * stride
@@ -409,6 +426,7 @@ def _run_python(ctrl: PythonController, *, x, v, status, tfail, counts, fp, ip, 
             store(i, x_prev)
             x_prev = x.copy()
             bar.update(stride)
+            guard.tick(k + stride)
     return ctrl.report()
 
 
@@ -418,3 +436,37 @@ def _python_info(ctrl: PythonController) -> dict:
     feedforward = getattr(ctrl.law, "feedforward", True)
     return {"filter_dc_gain": ctrl.est.dc_gain,
             "loop_unique_for_all_inputs": loop_unique(ctrl.design, feedforward=feedforward)}
+def _cost(design: Design, label: str, controller: str, n_paths: int, t_end: float, Ts: float, dt: float,
+          save_every: float | None, *, feedback: bool = True) -> RunCost:
+    """:func:`run_cost` of a run whose settings :func:`simulate` has resolved."""
+    window = design.controller.T / Ts if controller.split("(", 1)[0] in WINDOW_CONTROLLERS else 0.0
+    n = threads()
+    travel = abs(design.initial.x0) + design.motion.v_star * t_end
+    return run_cost(label=label, n_paths=n_paths, t_end=t_end, Ts=Ts, dt=dt,
+                    stride=None if save_every is None else max(1.0, save_every / Ts), window_samples=window,
+                    feedback=feedback and controller != "open-loop",
+                    threads=n if n is not None else numba.config.NUMBA_NUM_THREADS,
+                    lattice_periods=travel / design.true_plant().a)
+
+
+def simulation_cost(
+    design: Design,
+    *,
+    controller: str = "paper",
+    t_end: float = 20.0,
+    n_paths: int = 20,
+    dt: float | None = None,
+    Ts: float | None = None,
+    save_every: float | None = None,
+) -> RunCost:
+    """Estimated cost of :func:`simulate` with these arguments (the pre-flight, ``nanofb.sim._preflight``).
+
+    Defaults are resolved as :func:`simulate` resolves them; the arguments are
+    not validated (``simulate`` does that). ``validate`` and ``reproduce`` sum
+    the costs of their runs and pass the sum to ``check_cost``.
+    """
+    Ts = float(Ts) if Ts is not None else design.controller.sample_period
+    dt = float(dt) if dt is not None else default_dt(design, Ts)
+    label = f"simulate {design.name} ({controller})"
+    return _cost(design, label, controller, int(n_paths), float(t_end), Ts, dt,
+                 None if save_every is None else float(save_every))

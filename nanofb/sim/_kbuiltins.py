@@ -24,10 +24,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from .._params import Design
 from ._controllers import PaperEstimator, loop_unique
+from ._jit import njit
 from ._kcontrol import (
     LP_A,
     LP_DXHAT0,

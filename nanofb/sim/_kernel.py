@@ -22,6 +22,26 @@ depth ``b``; a base step whose criterion fails is split, depth first, at most
 draws two residual normals ``N(key(j, hid), RESID)`` and ``RESID + 1``.
 Runs with the same seed, root step and nodes therefore share every number.
 
+Work limit
+----------
+A path that takes more than ``2**WORK_LEVEL`` (1024) *unresolved* steps per
+base step, averaged over one sample interval, is stopped with
+``FAIL_UNRESOLVED`` (``unresolved``) at that step. A step is unresolved when it
+is accepted at the deepest refinement level (``max_level``) with its criterion
+still failing: the refinement is exhausted, and such a path moves faster than
+it can follow. Either it diverges: a diverging sampled loop throws
+the tip into a nearly frictionless oscillation at 1e8-1e9 nm/s across the
+lattice, where every base step splits to its deepest level (2**20 sub-steps,
+~1e7 steps per sample and path); without the limit such paths ran until
+``|x - v* t|`` reached ``x_max`` several samples later (46-130 s for ``ideal``
+on ``paper-uncertain`` with ``D_xi = 0``; 1.7 s with it). Or the design has
+dynamics far faster than the base step (a lattice well of ``2 pi F_f2/a`` =
+2.5e7 N/m rings at 1e8 Hz): a finer ``dt`` raises the limit with it. Resolved
+runs take 0 to 0.03 unresolved steps per base step (the presets, measured),
+however deep they refine (a deterministic slip at tight tolerances splits to
+~1e3 sub-steps per base step); the limit only applies when
+``max_level > WORK_LEVEL``.
+
 References
 ----------
 J. G. Gaines, T. J. Lyons, "Variable step size control in the numerical
@@ -40,9 +60,10 @@ import os
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numpy as np  # noqa: E402
-from numba import njit, prange  # noqa: E402
+from numba import prange  # noqa: E402
 
 from ._friction import PAPER  # noqa: E402
+from ._jit import njit  # noqa: E402
 from ._ou2 import WORK_LEN  # noqa: E402
 from ._rng import child_key, normal, seed_key  # noqa: E402
 from ._steps import (  # noqa: E402
@@ -78,6 +99,10 @@ STREAM_ROOT, STREAM_BRIDGE, STREAM_RESID, STREAM_MEAS = 0, 1, 2, 4
 # counters per path
 C_STEPS, C_SPLITS, C_UNRESOLVED, C_FROZEN = range(4)
 N_COUNTS = 4
+#: Failure code of a path stopped by the work limit (module notes); after ``_steps.FAIL_*``.
+FAIL_UNRESOLVED = 5
+#: Mean unresolved steps per base step over a sample interval above which a path stops: ``2**WORK_LEVEL``.
+WORK_LEVEL = 10
 _MAX_STACK = 72
 
 
@@ -142,6 +167,8 @@ def interval(pk, xp, vp, u0, u_rate, t0, n_first, ip, fpt, counts, p, st_dw, st_
     b, nlev, nsub = ip[IP_BASE], ip[IP_LEVELS], ip[IP_NSUB]
     dt, kc = fpt[FP_DT], fpt[FP_KC]
     vmax, xmax, vstar = fpt[FP_VMAX], fpt[FP_XMAX], fpt[FP_VS]
+    budget = nsub << WORK_LEVEL if nlev > WORK_LEVEL else -1  # unresolved steps per interval; -1: no limit
+    work = 0
     fsum = 0.0
     for i in range(nsub):
         n = n_first + i
@@ -181,6 +208,10 @@ def interval(pk, xp, vp, u0, u_rate, t0, n_first, ip, fpt, counts, p, st_dw, st_
                     fail = FAIL_DIVERGED
                 elif model == 0 and code == PAPER and vn <= 0.0:
                     fail = FAIL_VNONPOS
+                elif refine:  # accepted at the deepest level with its criterion still failing
+                    work += 1
+                    if work == budget:
+                        fail = FAIL_UNRESOLVED
             if fail != OK:
                 return xp, vp, fsum, fail, t
             fsum += kc * (u_mid - 0.5 * (xp + xn)) * h

@@ -27,10 +27,13 @@ import math
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
+from .._inputs import InputError
 from .._params import Design, DesignError, Uncertainty
+from .._ranges import check_ranges
 from ..analysis import settled_loop_map
 from ..check import CheckResult, Condition, check_design, check_table_html
-from ._metrics import STICK_SLIP_THRESHOLD, linear_prediction, stick_slip
+from ..sim import MIN_STATIONARY_PATHS
+from ._metrics import STICK_SLIP_THRESHOLD, linear_prediction, stick_slip, stick_slip_window
 from ._runs import Runner, RunSettings
 
 __all__ = ["ValidationResult", "validate_design", "box_corners"]
@@ -141,6 +144,7 @@ def validate_design(
     corners: bool = True,
     max_corners: int = 8,
     progress: bool = True,
+    force: bool = False,
 ) -> ValidationResult:
     """Validate a design by simulation; see the module docstring for the conditions.
 
@@ -162,17 +166,33 @@ def validate_design(
         Also run the corners of the uncertainty box.
     max_corners : int
     progress : bool
+    force : bool
+        Run even when the cost pre-flight finds the runs absurdly long or large.
 
     Returns
     -------
     ValidationResult
+
+    Raises
+    ------
+    DesignError
+        A parameter outside the plausible ranges (:func:`nanofb._ranges.check_ranges`).
+    CostError
+        The runs together exceed the pre-flight limits (:func:`nanofb.sim.check_cost`)
+        and ``force`` is false.
     """
-    settings = RunSettings(n_paths=n_paths, t_end=t_end, seed=seed, progress=progress)
+    check_ranges(design)
+    settings = RunSettings(n_paths=n_paths, t_end=t_end, seed=seed, progress=progress, force=force)
     runner = Runner(settings)
     nominal = design.nominal()
     atol = design.plant.a / 20.0 if atol is None else atol
-    lin = linear_prediction(nominal)
     designs = [nominal] + (box_corners(design, max_corners=max_corners) if corners else [])
+    w = max(stick_slip_window(d) for d in designs)
+    if not t_end / 2 > 9.0 * w / 8.0:
+        raise InputError("t_end", f"must exceed {9.0 * w / 4.0:.3g} s: the stick-slip criterion needs the "
+                         f"second half of the run longer than 9/8 of its window a/(4 v*) = {w:.3g} s")
+    runner.preflight(f"validate {design.name}", [(d, controller) for d in designs])
+    lin = linear_prediction(nominal)
     conds: list[Condition] = []
     for d in designs:
         res = runner.run(d, controller)
@@ -188,7 +208,7 @@ def validate_design(
                 f"paths that failed ({res.status_counts()}){_hot_tip_hint(d, controller) if failed else ''}",
             )
         )
-        if res.n_ok < 2:
+        if res.n_ok < MIN_STATIONARY_PATHS:
             continue
         st = res.stationary()
         err, se = st["mean_error_nm"], st["mean_error_se_nm"]
@@ -204,18 +224,15 @@ def validate_design(
         )
         if d is nominal:
             s_lin = lin["sigma_x_full_nm"]
-            rel = abs(st["sigma_x_nm"] / s_lin - 1.0)
-            tol = 3 * st["sigma_x_se_nm"] / s_lin + rtol
-            conds.append(
-                _cond(
-                    "sigma_x",
-                    rel <= tol,
-                    rel,
-                    tol,
-                    "1",
-                    f"sigma_x sim {st['sigma_x_nm']:.3g} nm vs Lyapunov {s_lin:.3g} nm",
-                )
-            )
+            if math.isfinite(s_lin) and s_lin > 0:
+                rel = abs(st["sigma_x_nm"] / s_lin - 1.0)
+                tol = 3 * st["sigma_x_se_nm"] / s_lin + rtol
+                text = f"sigma_x sim {st['sigma_x_nm']:.3g} nm vs Lyapunov {s_lin:.3g} nm"
+            else:
+                rel, tol = math.nan, rtol
+                text = (f"sigma_x sim {st['sigma_x_nm']:.3g} nm; no Lyapunov variance to compare with "
+                        "(the nominal linearization is not stable)")
+            conds.append(_cond("sigma_x", rel <= tol, rel, tol, "1", text))
         slip = stick_slip(res, d)
         conds.append(
             _cond(
