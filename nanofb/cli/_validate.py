@@ -11,7 +11,7 @@ import math
 import sys
 
 from .._inputs import resolve_design
-from . import UsageError, write_output
+from . import UsageError, check_output, write_output
 
 __all__ = ["register", "run"]
 
@@ -37,6 +37,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="print one JSON object (conditions as in check, corners, runs)")
     p.add_argument("--junit", default=None, metavar="FILE", help="also write a JUnit XML report")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--force", action="store_true",
+                   help="run even when the cost pre-flight finds the runs absurdly long or large")
     p.set_defaults(func=run)
 
 
@@ -45,14 +47,15 @@ def run(args: argparse.Namespace) -> int:
     from ..sim import CONTROLLERS  # numba: kept out of `nanofb --help`
     from ..validate import validate_design  # imports the simulator (numba)
 
+    check_output(args.junit, "--junit")
     design = resolve_design(args.design)
     if args.controller not in CONTROLLERS or args.controller == "open-loop":
         raise UsageError(
             f"--controller: unknown feedback controller {args.controller!r}; known: "
             + ", ".join(k for k in CONTROLLERS if k != "open-loop")
         )
-    if args.paths < 2:
-        raise UsageError(f"--paths: need >= 2, got {args.paths}")
+    if args.paths < 3:
+        raise UsageError(f"--paths: need >= 3 (the standard error of sigma_x needs 3), got {args.paths}")
     if not (math.isfinite(args.t_end) and args.t_end > 0):
         raise UsageError(f"--t-end: must be > 0, got {args.t_end:g}")
     res = validate_design(
@@ -65,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
         corners=not args.no_corners,
         max_corners=args.max_corners,
         progress=not (args.no_progress or args.json),
+        force=args.force,
     )
     if args.junit:
         write_output(args.junit, res.to_junit_xml(), "--junit")

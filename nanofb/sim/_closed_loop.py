@@ -25,8 +25,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange, types
+from numba import prange, types
 
+from ._jit import njit
 from ._kcontrol import INIT_TYPE, STEP_TYPE, CompiledController
 from ._kernel import IP_FRIC, IP_MODEL, IP_NSUB, MODEL_OVERDAMPED, interval, measurement_noise, path_key
 from ._steps import FP_DT, FP_KC, FP_SIGETA, FP_VS, OK, fp_tuple, slaved_velocity
@@ -184,7 +185,7 @@ DRIVERS = (init_paths, drive_ramp, drive_sampled)
 
 def run_compiled(cc: CompiledController, params: np.ndarray, n_state: int, *, x, v, status, tfail, counts,
                  fp, ip, Ts: float, stride: int, n_samples: int, out: np.ndarray, ws, wi,
-                 block: int, v_init=None, bar=None) -> np.ndarray:
+                 block: int, v_init=None, bar=None, guard=None) -> np.ndarray:
     """Run a whole ensemble under ``cc`` in blocks of ``block`` samples (a multiple of ``stride``).
 
     ``x``, ``v`` hold the initial state; ``v_init(u0)`` (optional) returns the initial velocity
@@ -212,4 +213,6 @@ def run_compiled(cc: CompiledController, params: np.ndarray, n_state: int, *, x,
                           stride, Ts, fp, ip, out, ws, wi)
         if bar is not None:
             bar.update(n_blk)
+        if guard is not None:
+            guard.tick(k0 + n_blk)
     return state

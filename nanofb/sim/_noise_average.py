@@ -44,7 +44,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from ._jit import njit
 
 __all__ = ["velocity_law", "velocity_moments", "N_AVG", "DROP"]
 

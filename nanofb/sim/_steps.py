@@ -22,8 +22,6 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
-
 from ._friction import (
     LINEAR,
     PAPER,
@@ -36,6 +34,7 @@ from ._friction import (
     path_mean_vr,
     smooth_vr,
 )
+from ._jit import njit
 from ._noise_average import N_AVG, velocity_moments
 from ._ou2 import MU_MAX, ou2_coeffs, phi1_real
 

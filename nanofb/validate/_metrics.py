@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -10,10 +11,21 @@ from .._params import Design
 from ..sim import SimResult
 from ..symbolic import lyapunov_covariance, numeric_function
 
-__all__ = ["StickSlip", "stick_slip", "linear_prediction", "STICK_SLIP_THRESHOLD"]
+__all__ = ["StickSlip", "stick_slip", "stick_slip_window", "linear_prediction", "STICK_SLIP_THRESHOLD"]
 
 #: A path sticks and slips when its windowed velocity exceeds this multiple of v*.
 STICK_SLIP_THRESHOLD = 2.0
+#: Most points of the windowed-velocity grid (a finer grid than the outputs adds nothing).
+_MAX_GRID = 20000
+
+
+def stick_slip_window(design: Design) -> float:
+    """The window ``w = a/(4 v*)`` [s] of :class:`StickSlip` (true lattice constant).
+
+    A stationary window must be longer than ``9 w / 8`` for the criterion to be
+    defined (:func:`stick_slip` raises ``ValueError`` otherwise).
+    """
+    return design.true_plant().a / (4.0 * design.motion.v_star)
 
 
 @dataclass(frozen=True)
@@ -92,11 +104,13 @@ def stick_slip(
     xs = _ok(res, "x")
     fbar = _ok(res, "F_p").mean(axis=0)
     v_star = design.motion.v_star
-    w = design.true_plant().a / (4.0 * v_star)
-    t0, t1 = window
-    grid = np.arange(t0, t1 - w, min(w / 8.0, (t1 - t0) / 64.0))
+    w = stick_slip_window(design)
+    t0, t1 = float(window[0]), float(window[1])
+    if not t1 - t0 > 9.0 * w / 8.0:
+        raise ValueError(f"window ({t0:g}, {t1:g}) s shorter than 9/8 of the stick-slip window {w:g} s")
+    grid = np.arange(t0, t1 - w, max(min(w / 8.0, (t1 - t0) / 64.0), (t1 - t0 - w) / _MAX_GRID))
     if grid.size < 2:
-        raise ValueError(f"window [{t0:g}, {t1:g}] s shorter than the stick-slip window {w:g} s")
+        raise ValueError(f"window ({t0:g}, {t1:g}) s shorter than 9/8 of the stick-slip window {w:g} s")
     per_path = np.array([(np.interp(grid + w, t, x) - np.interp(grid, t, x)) / w for x in xs])
     vw = per_path.mean(axis=0)
     n = per_path.shape[0]
@@ -126,7 +140,8 @@ def linear_prediction(design: Design) -> dict[str, float]:
     Returns
     -------
     dict
-        Values in nm and nm/s.
+        Values in nm and nm/s; ``nan`` where the Lyapunov solution is not a
+        variance (negative or not finite: the linearization is unstable).
     """
     vals = design.nominal().values()
     vals.update(theta=0.0, theta_p=0.0)
@@ -136,8 +151,12 @@ def linear_prediction(design: Design) -> dict[str, float]:
     vv = float(numeric_function(paper.variance("dv"))(vals))
     vxf = float(numeric_function(full.variance("dx"))(vals))
     return {
-        "sigma_x_paper_nm": float(np.sqrt(vx)),
-        "sigma_v_paper_nm_per_s": float(np.sqrt(vv)),
-        "sigma_x_full_nm": float(np.sqrt(vxf)),
+        "sigma_x_paper_nm": _std(vx),
+        "sigma_v_paper_nm_per_s": _std(vv),
+        "sigma_x_full_nm": _std(vxf),
         "mean_error_nm": 0.0,
     }
+
+
+def _std(variance: float) -> float:
+    return math.sqrt(variance) if math.isfinite(variance) and variance >= 0 else math.nan
