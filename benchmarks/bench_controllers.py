@@ -2,7 +2,8 @@
 
 Sections (``--only`` selects some):
 
-``cost``        per-sample controller cost per path: each built-in's compiled ``step`` called in
+``cost``        per-sample controller cost per path: each built-in's compiled ``step`` (``direct``
+                and ``kalman`` also with a low-pass, ``tau = 1 ms``, and a disturbance state) called in
                 a compiled loop (through a first-class function value, as the kernel calls it;
                 ``paper-zoh`` is left out: its loop diverges),
                 against its Python reference ``SampledController.sample`` on 20 paths. Both are fed
@@ -33,7 +34,7 @@ import numpy as np  # noqa: E402
 from numba import njit, types  # noqa: E402
 
 from nanofb import PRESETS  # noqa: E402
-from nanofb.sim import CONTROLLERS, CompiledController, Measurement, simulate  # noqa: E402
+from nanofb.sim import CONTROLLERS, CompiledController, Measurement, controller_factory, simulate  # noqa: E402
 from nanofb.sim._kcontrol import STEP_TYPE  # noqa: E402
 
 PN = PRESETS["paper-feedback"]
@@ -88,11 +89,15 @@ def cost(quick: bool, repeat: int) -> None:
     rng = np.random.default_rng(0)
     rows = []
     print(f"\nper-sample controller cost per path (CPU time), Ts = {Ts:g} s, synthetic hot-tip measurements")
-    print(f"{'controller':10} {'compiled ns':>12} {'Python ns':>10} {'Python/compiled':>16}")
-    for name in ("paper", "analysis", "ideal", "null"):  # paper-zoh: its loop diverges, nothing to time
-        cc = NULL if name == "null" else CONTROLLERS[name].compiled
+    print(f"{'controller':12} {'compiled ns':>12} {'Python ns':>10} {'Python/compiled':>16}")
+    entries = {**{k: CONTROLLERS[k] for k in ("paper", "analysis", "ideal", "direct")},
+               "direct(tau)": controller_factory("direct", tau=1e-3),
+               "kalman": CONTROLLERS["kalman"], "kalman(dist)": controller_factory("kalman", disturbance=1.0),
+               "null": None}  # paper-zoh: its loop diverges, nothing to time
+    for name, entry in entries.items():
+        cc = NULL if entry is None else entry.compiled
         cc.compile()
-        params, n_state = cc.make(PN, Ts=Ts)
+        params, n_state = cc.make(PN, Ts=Ts) if entry is None else entry.compiled_setup(PN, Ts=Ts)
         z = rng.standard_normal((n, 2))
 
         def compiled(cc=cc, params=params, n_state=n_state, z=z):
@@ -105,12 +110,12 @@ def cost(quick: bool, repeat: int) -> None:
 
         if name == "null":  # the harness and the function-pointer call alone
             rows.append({"controller": name, "compiled_ns": t_c * 1e9})
-            print(f"{'null':10} {t_c * 1e9:12.0f} {'-':>10} {'-':>16}   (u = v* t_k: harness and call)")
+            print(f"{'null':12} {t_c * 1e9:12.0f} {'-':>10} {'-':>16}   (u = v* t_k: harness and call)")
             continue
         n_py = max(200, n // 10)  # the Python reference on the first n_py samples
 
-        def python(name=name, z=z[:n_py]):
-            ctrl = CONTROLLERS[name].python(PN, Ts=Ts, n_paths=P)
+        def python(entry=entry, z=z[:n_py]):
+            ctrl = entry.python_controller(PN, Ts=Ts, n_paths=P)
             u = ctrl.start(np.zeros(P))
             for i in range(z.shape[0]):
                 k = i + 1
@@ -121,7 +126,7 @@ def cost(quick: bool, repeat: int) -> None:
         t_p = _best(python, max(1, repeat // 2), time.process_time) / (P * n_py)
         rows.append({"controller": name, "compiled_ns": t_c * 1e9, "python_ns": t_p * 1e9,
                      "ratio": t_p / t_c})
-        print(f"{name:10} {t_c * 1e9:12.0f} {t_p * 1e9:10.0f} {t_p / t_c:16.0f}")
+        print(f"{name:12} {t_c * 1e9:12.0f} {t_p * 1e9:10.0f} {t_p / t_c:16.0f}")
     OUT["cost"] = {"Ts": Ts, "paths_python": P, "rows": rows}
 
 

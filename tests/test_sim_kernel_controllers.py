@@ -12,6 +12,8 @@ within ~0.1 s (that is what the BLAS re-summation did, issue 14). The horizons i
 window re-summations (every ``T = 0.1 s``). One documented difference: after a path fails, the
 Python controller keeps being called on its frozen state, the compiled one stops, so the loop
 diagnostics of failed paths are compared only up to that point (the test checks ok paths).
+The same bound holds for the causal estimators ``direct`` and ``kalman`` (``_kestimators.py``
+against ``_estimators_py.py``; the reference sums ``Phi z`` in order, elementwise, as the kernel).
 """
 
 import math
@@ -330,3 +332,81 @@ def test_options_bind_to_one_entry_and_design_keys_map_to_it():
         with pytest.raises(TypeError):
             simulate(WN, controller=controller_factory("ideal", bogus=1.0), controller_impl=impl, t_end=0.01,
                      n_paths=1, progress=False)
+
+
+# ------------------------------------------------------------------ compiled direct and kalman
+# weak noise with a quiet force sensor (D_eta = 1e-12 nN^2 s): the causal loops work there (at the
+# presets' D_eta = 1e-4 no causal estimator holds the tip, MODEL notes), so the comparisons run over
+# working closed loops, not only over failing ones
+QUIET = replace(WN, plant=replace(WN.plant, D_eta=1e-12), initial=replace(WN.initial, dxhat0=0.05))
+ESTIMATORS = [("direct", {}), ("direct", dict(tau=2e-3)), ("direct", dict(feedforward=False)),
+              ("kalman", {}), ("kalman", dict(disturbance=1.0)), ("kalman", dict(feedforward=False)),
+              ("kalman", dict(design_phase=1.0)), ("paper", dict(feedforward=False))]
+
+
+@pytest.mark.parametrize("name, options", ESTIMATORS)
+def test_compiled_estimators_equal_python(name, options):
+    from nanofb.sim import controller_factory
+
+    c = controller_factory(name, **options)
+    for design, kw in ((QUIET, dict(Ts=1e-4, t_end=0.25, save_every=5e-3)),  # 2500 samples, working loops
+                       (QUIET, dict(Ts=1e-3, t_end=0.3)),
+                       (PN, dict(Ts=1e-3, t_end=0.1))):                         # paper noise: most fail
+        a, b = _both(design, controller=c, n_paths=3, seed=7, **kw)
+        _assert_same(a, b, diag=False)
+        assert a.ds.attrs["controller"] == c.name
+    q = simulate(QUIET, controller=c, Ts=1e-4, t_end=0.25, n_paths=3, seed=7, progress=False)
+    assert q.success and q.ds.attrs["controller_impl"] == "compiled"  # compiled by default
+
+
+def test_design_controller_runs_compiled_by_default():
+    from nanofb.sim import design_controller
+
+    for entry in (design_controller("direct", lowpass_tau=1e-3), design_controller("direct"),
+                  design_controller("kalman", feedforward=False),
+                  design_controller("kalman", kalman_disturbance=0.5)):
+        res = simulate(QUIET, controller=entry, Ts=1e-4, t_end=0.02, n_paths=1, progress=False)
+        assert res.ds.attrs["controller_impl"] == "compiled"
+        assert res.ds.attrs["controller"] == entry.name
+
+
+@pytest.mark.parametrize("name, options", [("direct", dict(tau=1e-3)), ("kalman", dict(disturbance=1.0))])
+def test_compiled_estimators_do_not_read_the_true_position(name, options):
+    from nanofb.sim import controller_factory
+
+    entry = controller_factory(name, **options)
+    cc = entry.compiled
+    params, n_state = entry.compiled_setup(QUIET, Ts=1e-4)
+    noise = 1e-3 * np.random.default_rng(2).standard_normal(300)
+    rows = [np.zeros(n_state), np.zeros(n_state)]
+    outs = [[], []]
+    for row, out, xs in zip(rows, outs, (lambda k: 3e-4 * k, lambda k: math.nan), strict=True):
+        u = cc.init(0.0, row, params)[0]
+        for k in range(1, 300):
+            t = k * 1e-4
+            F_m = 1.0 * (u - 3.0 * t) + 0.1 * math.sin(k) + noise[k]
+            u, xhat = cc.step(k, t, F_m, xs(k), u, row, params)
+            out.append((u, xhat))
+    assert np.isfinite(outs[0]).all()
+    np.testing.assert_array_equal(outs[0], outs[1])
+
+
+def test_kalman_does_not_depend_on_paths_chunks_or_threads(monkeypatch):
+    from nanofb.sim import controller_factory
+
+    c = controller_factory("kalman", disturbance=1.0)
+    kw = dict(controller=c, Ts=1e-4, t_end=0.1, seed=5, progress=False, save_every=2e-3)
+    four = simulate(QUIET, n_paths=4, **kw)
+    one = simulate(QUIET, n_paths=1, **kw)
+    tail = simulate(QUIET, n_paths=2, first_path=2, **kw)
+    monkeypatch.setattr(_ensemble, "_BLOCKS", 10**6)
+    n0 = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        serial = simulate(QUIET, n_paths=4, **kw)
+    finally:
+        numba.set_num_threads(n0)
+    for name in ("x", "v", "u", "xhat"):
+        np.testing.assert_array_equal(one.ds[name].values[0], four.ds[name].values[0])
+        np.testing.assert_array_equal(tail.ds[name].values, four.ds[name].values[2:])
+        np.testing.assert_array_equal(serial.ds[name].values, four.ds[name].values)

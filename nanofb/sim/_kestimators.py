@@ -22,10 +22,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from .._params import Design
 from ..estimators import Direct, Kalman
+from ._jit import njit
 from ._kcontrol import LP_DXHAT0, N_LAW_P, N_LAW_S, CompiledController, law_control, law_params, law_start
 
 __all__ = ["ESTIMATOR_COMPILED", "direct_params", "kalman_params"]
@@ -69,12 +69,13 @@ def _direct_step(k, t, F_m, x, u_prev, s, prm):
 
 # ------------------------------------------------------------------ kalman
 def kalman_params(design: Design, *, Ts: float, feedforward: bool = True, **kalman):
-    """``setup`` of the compiled ``kalman``: the numbers of :class:`~nanofb.estimators.Kalman` (its options)."""
+    """``setup`` of the compiled ``kalman``: the numbers of :class:`~nanofb.estimators.Kalman` (options)."""
     coef = Kalman(**kalman).coefficients(design, Ts=Ts)
     n = coef.n_states
     head = [float(n), coef.k_c, coef.F_mean, coef.F_f2, coef.a, coef.v_star, coef.Ts]
     arrays = [np.ascontiguousarray(coef.Phi, dtype=float).ravel(), coef.Gamma, coef.Ramp, coef.L]
-    return np.concatenate([law_params(design, Ts=Ts, feedforward=feedforward), head, *arrays]), N_LAW_S + 2 * n
+    law = law_params(design, Ts=Ts, feedforward=feedforward)
+    return np.concatenate([law, head, *arrays]), N_LAW_S + 2 * n
 
 
 @njit(cache=True, error_model="numpy")
