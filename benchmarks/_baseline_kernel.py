@@ -16,7 +16,7 @@ from types import ModuleType
 
 MODULES = ("_kernel", "_steps", "_ou2", "_rng", "_friction")
 #: Kernel modules that only later revisions have (loaded when the revision has them).
-OPTIONAL = ("_noise_average",)
+OPTIONAL = ("_noise_average", "_jit")
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -95,12 +95,14 @@ def path_mean_vr(v1, r0):
 def fric_vr(code, v, F0, F1, v1, vs, vr):
     """:func:`fric` with ``vr = smooth_vr(F0, F1, v1)`` precomputed (the kernel's form; smooth law only)."""
     if code == PAPER:
-        return F0 + F1 * math.log(v / v1), F1 / v, -F1 / (v * v)
+        iv = 1.0 / v
+        return F0 + F1 * math.log(v / v1), F1 * iv, -F1 * iv * iv
     if code == SMOOTH:
         # vr is 0 when it underflows: then only the first branch is taken
         av = abs(v)
         if av > vr:
-            t = vr / av
+            iav = 1.0 / av  # one division; the slopes multiply by it (issue 10 C)
+            t = vr * iav
             t2 = t * t
             if t2 < 1e-8:
                 corr = t2 * (0.25 - 0.09375 * t2)  # ln((1 + sqrt(1 + t^2))/2)
@@ -110,8 +112,8 @@ def fric_vr(code, v, F0, F1, v1, vs, vr):
                 corr = math.log(0.5 * (1.0 + r))
                 ir = 1.0 / r
             mag = F0 + F1 * (math.log(av / v1) + corr)
-            d1 = F1 / av * ir
-            d2 = -d1 * ir * ir / av
+            d1 = F1 * iav * ir
+            d2 = -d1 * ir * ir * iav
             return (mag if v > 0 else -mag), d1, (d2 if v > 0 else -d2)
         z = v / vr
         r = math.sqrt(1.0 + z * z)

@@ -44,7 +44,7 @@ import numpy as np
 
 from ._jit import njit
 
-__all__ = ["ou2_coeffs", "phi1_real", "phi1_complex", "ik_table", "MU_MAX", "WORK_LEN"]
+__all__ = ["ou2_coeffs", "ou2_coeffs_im", "phi1_real", "phi1_complex", "ik_table", "MU_MAX", "WORK_LEN"]
 
 #: Largest real eigenvalue of ``hA`` accepted (growth e^30 in one step).
 MU_MAX = 30.0
@@ -153,17 +153,28 @@ def ou2_coeffs(h, K, c, m):
     updates per call, so the rare nearly-equal-eigenvalue branch allocates its
     own scratch space.
     """
-    al, be, w, jxx, jvv, mu, done = _ou2_separated(h, K, c, m)
-    if done:
-        return al, be, w, jxx, jvv, mu
-    return _ou2_series(h, K, c, m, np.empty((2, WORK_LEN)))
+    return ou2_coeffs_im(h, K, c, 1.0 / m)
 
 
 @njit(cache=True, error_model="numpy")
-def _ou2_separated(h, K, c, m):
-    """The separated-eigenvalue branches; ``done`` False leaves the step to :func:`_ou2_series`."""
-    s = -0.5 * h * c / m
-    det = h * h * K / m
+def ou2_coeffs_im(h, K, c, im):
+    """:func:`ou2_coeffs` with ``im = 1/m`` (the kernel's form: it multiplies, never divides by ``m``)."""
+    al, be, w, jxx, jvv, mu, done = _ou2_separated(h, K, c, im)
+    if done:
+        return al, be, w, jxx, jvv, mu
+    return _ou2_series(h, K, c, 1.0 / im, np.empty((2, WORK_LEN)))
+
+
+@njit(cache=True, error_model="numpy")
+def _ou2_separated(h, K, c, im):
+    """The separated-eigenvalue branches; ``done`` False leaves the step to :func:`_ou2_series`.
+
+    One reciprocal per divisor (``1/mu1``, ``1/mu2``, ``1/d``, ``1/d^2``; ``1/|z|^2``, ``1/dl``),
+    multiplied where the formulas divide; the complex branch takes ``sin dl``, ``cos dl`` and
+    ``2 sin^2(dl/2)`` from one ``sincos`` of ``dl/2`` (issue 10 C; equal to rounding).
+    """
+    s = -0.5 * h * c * im
+    det = h * h * K * im
     d2 = s * s - det
     scale = max(1.0, s * s)
     if d2 >= _TAU2 * scale:
@@ -175,48 +186,54 @@ def _ou2_separated(h, K, c, m):
         # three expm1 calls give every exponential needed (e^{2mu} - 1 = g (g + 2))
         g1 = math.expm1(mu1)
         g2 = math.expm1(mu2)
-        f1 = g1 / mu1 if mu1 != 0.0 else 1.0
-        f2 = g2 / mu2
+        i2 = 1.0 / mu2
+        i1 = 1.0 / mu1 if mu1 != 0.0 else 0.0
+        hd = 0.5 / d
+        f1 = g1 * i1 if mu1 != 0.0 else 1.0
+        f2 = g2 * i2
         alpha = 0.5 * (f1 + f2)
-        beta = (f1 - f2) / (2.0 * d)
-        w = ((math.exp(mu1) - math.exp(mu2)) if mu2 < -0.5 else (g1 - g2)) / (2.0 * d)
-        p11 = g1 * (g1 + 2.0) / (2.0 * mu1) if mu1 != 0.0 else 1.0
-        p22 = g2 * (g2 + 2.0) / (2.0 * mu2)
+        beta = (f1 - f2) * hd
+        w = ((math.exp(mu1) - math.exp(mu2)) if mu2 < -0.5 else (g1 - g2)) * hd
+        p11 = g1 * (g1 + 2.0) * (0.5 * i1) if mu1 != 0.0 else 1.0
+        p22 = g2 * (g2 + 2.0) * (0.5 * i2)
         p12 = phi1_real(2.0 * s)
-        jxx = (p11 - 2.0 * p12 + p22) / (4.0 * d2)
-        jvv = (mu1 * mu1 * p11 - 2.0 * det * p12 + mu2 * mu2 * p22) / (4.0 * d2)
+        q4 = hd * hd  # 1/(4 d^2)
+        jxx = (p11 - 2.0 * p12 + p22) * q4
+        jvv = (mu1 * mu1 * p11 - 2.0 * det * p12 + mu2 * mu2 * p22) * q4
         return alpha, beta, w, jxx, jvv, mu1, True
     if d2 <= -_TAU2 * scale:
         dl = math.sqrt(-d2)
-        # e^z - 1 at z = s + i dl and at 2z from one expm1, cos, sin
+        # e^z - 1 at z = s + i dl and at 2z from one expm1 and one sincos of dl/2
         em = math.expm1(s)
-        cy = math.cos(dl)
-        sy = math.sin(dl)
+        q = math.sin(0.5 * dl)
+        cq = math.cos(0.5 * dl)
+        hs = 2.0 * q * q  # 1 - cos dl, without cancellation
+        cy = 1.0 - hs
+        sy = 2.0 * q * cq
         es = math.exp(s) if s < -0.5 else em + 1.0
-        hs = 1.0 - cy  # 2 sin^2(dl/2), accurate form below
-        if dl < 0.5:
-            q = math.sin(0.5 * dl)
-            hs = 2.0 * q * q
         a1 = em * cy - hs  # Re(e^z - 1)
         b1 = es * sy  # Im(e^z - 1)
         r1 = s * s + dl * dl
+        idl = 1.0 / dl
         if r1 < 1e-6:
             fr, fi = phi1_complex(s, dl)
             pr, pi = phi1_complex(2.0 * s, 2.0 * dl)
         else:
-            fr, fi = (a1 * s + b1 * dl) / r1, (b1 * s - a1 * dl) / r1
+            ir1 = 1.0 / r1
+            fr, fi = (a1 * s + b1 * dl) * ir1, (b1 * s - a1 * dl) * ir1
             # e^{2z} - 1 = (e^z - 1)(e^z + 1)
             a2 = a1 * (a1 + 2.0) - b1 * b1
             b2 = b1 * (a1 + 2.0) + a1 * b1
             x2, y2 = 2.0 * s, 2.0 * dl
-            r2 = 4.0 * r1
-            pr, pi = (a2 * x2 + b2 * y2) / r2, (b2 * x2 - a2 * y2) / r2
-        w = es * sy / dl
+            ir2 = 0.25 * ir1
+            pr, pi = (a2 * x2 + b2 * y2) * ir2, (b2 * x2 - a2 * y2) * ir2
+        w = es * sy * idl
         p12 = em * (em + 2.0) / (2.0 * s) if s != 0.0 else 1.0
-        jxx = (p12 - pr) / (2.0 * dl * dl)
+        h2 = 0.5 * idl * idl  # 1/(2 dl^2)
+        jxx = (p12 - pr) * h2
         re_mu2p = (s * s - dl * dl) * pr - 2.0 * s * dl * pi
-        jvv = (det * p12 - re_mu2p) / (2.0 * dl * dl)
-        return fr, fi / dl, w, jxx, jvv, s, True
+        jvv = (det * p12 - re_mu2p) * h2
+        return fr, fi * idl, w, jxx, jvv, s, True
     return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False
 
 

@@ -36,7 +36,7 @@ from ._friction import (
 )
 from ._jit import njit
 from ._noise_average import N_AVG, velocity_moments
-from ._ou2 import MU_MAX, ou2_coeffs, phi1_real
+from ._ou2 import MU_MAX, ou2_coeffs_im, phi1_real
 
 # float parameter slots
 FP_KC, FP_M, FP_F0, FP_F1, FP_F2, FP_V1, FP_A, FP_DPHI, FP_SIG, FP_VS = range(10)
@@ -47,11 +47,13 @@ FP_NSIG, FP_LATNOISE, FP_SECANT = 19, 20, 21
 # are not averaged); FP_SHIFT: 1 adds the noise-induced mean-velocity shift to slaved steps
 FP_AVG, FP_TAUV, FP_SHIFT = 22, 23, 24
 N_FP = 25
-# derived constants appended by fp_tuple (kernel only): v_r of fric and of fric_path_mean, F_f2 2 pi/a
-FP_VR, FP_VRPM, FP_LK = 25, 26, 27
+# derived constants appended by fp_tuple (kernel only): v_r of fric and of fric_path_mean, F_f2 2 pi/a,
+# 1/m, 2 pi/a, sigma/m (reciprocals multiply where the plain array divides)
+FP_VR, FP_VRPM, FP_LK, FP_INVM, FP_KA, FP_SM = 25, 26, 27, 28, 29, 30
 # failure codes
 OK, FAIL_VNONPOS, FAIL_NONFINITE, FAIL_DIVERGED, FAIL_NEWTON = 0, 1, 2, 3, 4
 TWO_PI = 2.0 * math.pi
+_INV_PI = 1.0 / math.pi
 # friction chord of the non-stiff exponential step (see step_inertial_exp)
 FMEAN_TRAPEZOID, FMEAN_PATH, FMEAN_BRIDGE = 1, 2, 3
 
@@ -61,13 +63,16 @@ def fp_tuple(fp):
     """The parameter array ``fp`` as a tuple (same ``FP_*`` indices) plus the derived constants.
 
     ``FP_VR``, ``FP_VRPM``: ``v_r`` exactly as :func:`fric` and :func:`fric_path_mean`
-    compute it; ``FP_LK``: ``F_f2 2 pi / a`` as :func:`_lattice` computes it. Step
-    functions use them; functions also called with the plain array do not.
+    compute it; ``FP_LK``: ``F_f2 2 pi / a`` as :func:`_lattice` computes it; ``FP_INVM``,
+    ``FP_KA``, ``FP_SM``: ``1/m``, ``2 pi/a``, ``sigma/m``, so that the step multiplies where
+    it divided (issue 10 C: equal to rounding, not bit for bit). Step functions use them;
+    functions also called with the plain array do not.
     """
     F0, F1, v1 = fp[FP_F0], fp[FP_F1], fp[FP_V1]
     return (fp[0], fp[1], fp[2], fp[3], fp[4], fp[5], fp[6], fp[7], fp[8], fp[9], fp[10], fp[11],
             fp[12], fp[13], fp[14], fp[15], fp[16], fp[17], fp[18], fp[19], fp[20], fp[21], fp[22],
-            fp[23], fp[24], smooth_vr(F0, F1, v1), path_mean_vr(v1, F0 / F1), fp[FP_F2] * TWO_PI / fp[FP_A])
+            fp[23], fp[24], smooth_vr(F0, F1, v1), path_mean_vr(v1, F0 / F1), fp[FP_F2] * TWO_PI / fp[FP_A],
+            1.0 / fp[FP_M], TWO_PI / fp[FP_A], fp[FP_SIG] / fp[FP_M])
 
 
 @njit(cache=True, error_model="numpy")
@@ -79,15 +84,15 @@ def _lattice(x, fp):
 
 @njit(cache=True, error_model="numpy")
 def _lattice_k(x, fp):
-    """:func:`_lattice` on the kernel's tuple (``F_f2 2 pi/a`` precomputed)."""
-    th = TWO_PI * x / fp[FP_A] + fp[FP_DPHI]
+    """:func:`_lattice` on the kernel's tuple (``F_f2 2 pi/a`` and ``2 pi/a`` precomputed)."""
+    th = x * fp[FP_KA] + fp[FP_DPHI]
     return fp[FP_F2] * math.sin(th), fp[FP_LK] * math.cos(th)
 
 
 @njit(cache=True, error_model="numpy")
 def _lattice_force(x, fp):
-    """The lattice force of :func:`_lattice` alone (no slope: one ``sin``)."""
-    return fp[FP_F2] * math.sin(TWO_PI * x / fp[FP_A] + fp[FP_DPHI])
+    """The lattice force of :func:`_lattice_k` alone (no slope: one ``sin``; the kernel's tuple)."""
+    return fp[FP_F2] * math.sin(x * fp[FP_KA] + fp[FP_DPHI])
 
 
 @njit(cache=True, error_model="numpy")
@@ -113,14 +118,14 @@ def _criteria(v, dx, dv, vref, qx, qv, h, fp):
 
 
 @njit(cache=True, error_model="numpy")
-def _lin_step(h, K, cr, m, bx, bv, sm):
-    """Mean (incl. the dW coefficients) and residual factors of the linearized step."""
-    al, be, w, jxx, jvv, mu = ou2_coeffs(h, K, cr, m)
+def _lin_step(h, K, cr, im, bx, bv, sm):
+    """Mean (incl. the dW coefficients) and residual factors of the linearized step (``im = 1/m``)."""
+    al, be, w, jxx, jvv, mu = ou2_coeffs_im(h, K, cr, im)
     if mu > MU_MAX:
         return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False
-    s = -0.5 * h * cr / m
+    s = -0.5 * h * cr * im
     dxm = h * (al * bx + be * (-s * bx + h * bv))
-    dvm = h * (al * bv + be * (-(h * K / m) * bx + s * bv))
+    dvm = h * (al * bv + be * (-(h * K * im) * bx + s * bv))
     qx = sm * be * h
     qv = sm * w
     # residual covariance / ((sigma/m)^2 h), x scaled by 1/h
@@ -248,7 +253,7 @@ def step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, fmode):
     L, lk = _lattice_k(x, fp)
     Fext = kc * (u_mid - x) - L  # spring and lattice force at x
     Fv, cv, c2v = fric_vr(code, v, F0, F1, v1, vs, vr)
-    stiff = h * cv / m > fp[FP_STIFF]
+    stiff = h * cv * fp[FP_INVM] > fp[FP_STIFF]
     # noise-averaged steps (smooth law): also when the step is long against the Coulomb-like
     # deceleration time m |v| / |F(v)| of a noise-driven velocity, which the slope F' underrates
     avg = fp[FP_AVG] > 0.0 and code == SMOOTH and sig > 0.0 and h > fp[FP_STIFF] * fp[FP_TAUV]
@@ -291,11 +296,11 @@ def step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, fmode):
                       + c2v * S * S / 12.0)
     K = kc + lk
     if F2 > 0.0 and abs(dxp) > 1e-9 * a:
-        if abs(dxp) <= a / math.pi:
+        if abs(dxp) <= a * _INV_PI:
             K = kc + (_lattice_force(xp, fp) - L) / dxp
         else:
-            th = TWO_PI * x / a + fp[FP_DPHI]
-            kdx = TWO_PI * dxp / a
+            th = x * fp[FP_KA] + fp[FP_DPHI]
+            kdx = dxp * fp[FP_KA]
             Lav = F2 * (math.cos(th) - math.cos(th + kdx)) / kdx
             return _finish(x, v, h, dW, v, Fext + L - Lav - Fm, kc, cs, True, code, fp)
     return _finish(x, v, h, dW, v, Fext - Fm, K, cs, False, code, fp)
@@ -309,15 +314,15 @@ def _finish(x, v, h, dW, vref, f, K, c, frozen, code, fp):
     grow beyond ``MU_MAX`` or the step leaves the range ``a/pi`` in which a
     lattice linearization holds. Returns the step tuple (see module doc).
     """
-    kc, m, F2, a = fp[FP_KC], fp[FP_M], fp[FP_F2], fp[FP_A]
-    sm = fp[FP_SIG] / m
+    kc, im, F2, a = fp[FP_KC], fp[FP_INVM], fp[FP_F2], fp[FP_A]
+    sm = fp[FP_SM]
     ok = False
     if F2 > 0.0 and not frozen:
-        dxm, dvm, qx, qv, rxx, rxv, rvv, ok = _lin_step(h, K, c, m, v, f / m, sm)
-        ok = ok and abs(dxm + qx * dW) <= a / math.pi
+        dxm, dvm, qx, qv, rxx, rxv, rvv, ok = _lin_step(h, K, c, im, v, f * im, sm)
+        ok = ok and abs(dxm + qx * dW) <= a * _INV_PI
     if not ok:
         frozen = F2 > 0.0
-        dxm, dvm, qx, qv, rxx, rxv, rvv, ok = _lin_step(h, kc, c, m, v, f / m, sm)
+        dxm, dvm, qx, qv, rxx, rxv, rvv, ok = _lin_step(h, kc, c, im, v, f * im, sm)
     dx = dxm + qx * dW
     dv = dvm + qv * dW
     refine = _criteria(v, dx, dv, vref, qx, qv, h, fp)
