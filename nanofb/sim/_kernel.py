@@ -170,6 +170,8 @@ def interval(pk, xp, vp, u0, u_rate, t0, n_first, ip, fpt, counts, p, st_dw, st_
     budget = nsub << WORK_LEVEL if nlev > WORK_LEVEL else -1  # unresolved steps per interval; -1: no limit
     work = 0
     fsum = 0.0
+    # the path's counters in registers, written back on return (not one store per step)
+    n_steps, n_splits, n_unres, n_frozen = 0, 0, 0, 0
     for i in range(nsub):
         n = n_first + i
         j = n >> b
@@ -195,7 +197,7 @@ def interval(pk, xp, vp, u0, u_rate, t0, n_first, ip, fpt, counts, p, st_dw, st_
                 st_dw[top], st_hid[top], st_lev[top] = dwn - left, 2 * hidn + 1, lev + 1
                 top += 1
                 st_dw[top], st_hid[top], st_lev[top] = left, 2 * hidn, lev + 1
-                counts[p, C_SPLITS] += 1
+                n_splits += 1
                 continue
             if fail == OK:
                 a0 = normal(key, STREAM_RESID) if rxx != 0.0 else 0.0
@@ -213,16 +215,26 @@ def interval(pk, xp, vp, u0, u_rate, t0, n_first, ip, fpt, counts, p, st_dw, st_
                     if work == budget:
                         fail = FAIL_UNRESOLVED
             if fail != OK:
+                _add_counts(counts, p, n_steps, n_splits, n_unres, n_frozen)
                 return xp, vp, fsum, fail, t
             fsum += kc * (u_mid - 0.5 * (xp + xn)) * h
             xp, vp = xn, vn
             off += frac
-            counts[p, C_STEPS] += 1
+            n_steps += 1
             if refine:
-                counts[p, C_UNRESOLVED] += 1
+                n_unres += 1
             if frozen:
-                counts[p, C_FROZEN] += 1
+                n_frozen += 1
+    _add_counts(counts, p, n_steps, n_splits, n_unres, n_frozen)
     return xp, vp, fsum, OK, 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _add_counts(counts, p, n_steps, n_splits, n_unres, n_frozen):
+    counts[p, C_STEPS] += n_steps
+    counts[p, C_SPLITS] += n_splits
+    counts[p, C_UNRESOLVED] += n_unres
+    counts[p, C_FROZEN] += n_frozen
 
 
 @njit(cache=True, error_model="numpy")

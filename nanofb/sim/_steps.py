@@ -90,6 +90,14 @@ def _lattice_k(x, fp):
 
 
 @njit(cache=True, error_model="numpy")
+def _lattice_kc(x, fp):
+    """:func:`_lattice_k` and ``cos(2 pi x/a + Dphi)`` (one ``sincos``; the mean over a long step reuses it)."""
+    th = x * fp[FP_KA] + fp[FP_DPHI]
+    c = math.cos(th)
+    return fp[FP_F2] * math.sin(th), fp[FP_LK] * c, c
+
+
+@njit(cache=True, error_model="numpy")
 def _lattice_force(x, fp):
     """The lattice force of :func:`_lattice_k` alone (no slope: one ``sin``; the kernel's tuple)."""
     return fp[FP_F2] * math.sin(x * fp[FP_KA] + fp[FP_DPHI])
@@ -250,7 +258,7 @@ def step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, fmode):
     kc, m, F1, F2, a = fp[FP_KC], fp[FP_M], fp[FP_F1], fp[FP_F2], fp[FP_A]
     F0, v1, vs, sig = fp[FP_F0], fp[FP_V1], fp[FP_VS], fp[FP_SIG]
     vfl, vr = fp[FP_VFLOOR], fp[FP_VR]
-    L, lk = _lattice_k(x, fp)
+    L, lk, cth = _lattice_kc(x, fp)
     Fext = kc * (u_mid - x) - L  # spring and lattice force at x
     Fv, cv, c2v = fric_vr(code, v, F0, F1, v1, vs, vr)
     stiff = h * cv * fp[FP_INVM] > fp[FP_STIFF]
@@ -301,7 +309,7 @@ def step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, fmode):
         else:
             th = x * fp[FP_KA] + fp[FP_DPHI]
             kdx = dxp * fp[FP_KA]
-            Lav = F2 * (math.cos(th) - math.cos(th + kdx)) / kdx
+            Lav = F2 * (cth - math.cos(th + kdx)) / kdx  # cth = cos(th), from the sincos at x
             return _finish(x, v, h, dW, v, Fext + L - Lav - Fm, kc, cs, True, code, fp)
     return _finish(x, v, h, dW, v, Fext - Fm, K, cs, False, code, fp)
 
