@@ -91,7 +91,7 @@ def _lattice_k(x, fp):
 
 @njit(cache=True, error_model="numpy")
 def _lattice_kc(x, fp):
-    """:func:`_lattice_k` and ``cos(2 pi x/a + Dphi)`` (one ``sincos``; the mean over a long step reuses it)."""
+    """:func:`_lattice_k` and ``cos(2 pi x/a + Dphi)``, from one ``sincos`` (a long step reuses the cos)."""
     th = x * fp[FP_KA] + fp[FP_DPHI]
     c = math.cos(th)
     return fp[FP_F2] * math.sin(th), fp[FP_LK] * c, c
