@@ -185,7 +185,7 @@ def test_messages_carry_no_numpy_reprs():
 
     summary = simulate(FEEDBACK, t_end=0.02, n_paths=1, progress=False).summary()
     text = json.dumps(summary)
-    assert "np.float64" not in text and "[0.01, 0.02] s" in summary["stationary"]["error"]
+    assert "np.float64" not in text and "(0.01, 0.02) s" in summary["stationary"]["error"]
 
 
 def test_scheme_help_lists_the_registries_without_loading_numba(capsys):

@@ -123,8 +123,8 @@ def test_without_a_scheduler_the_dask_scheduler_is_not_imported():
     # nanofb's Dask module must not be
     code = ("import sys; from nanofb import PRESETS; from nanofb.sim import simulate; "
             "from nanofb.sweep import sweep; "
-            "simulate(PRESETS['weak-noise'], t_end=0.01, n_paths=2, progress=False); "
-            "sweep(PRESETS['weak-noise'], x='controller.k_x:1:2:2', n_paths=2, t_end=0.01, progress=False); "
+            "simulate(PRESETS['weak-noise'], t_end=0.01, n_paths=3, progress=False); "
+            "sweep(PRESETS['weak-noise'], x='controller.k_x:1:2:2', n_paths=3, t_end=0.01, progress=False); "
             "print(sorted(m for m in sys.modules if m.startswith(('distributed', 'nanofb.sim._dask'))))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
                          check=True)

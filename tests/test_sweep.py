@@ -19,7 +19,7 @@ import xarray as xr
 
 from nanofb import PRESETS, DesignError, Uncertainty
 from nanofb.cli import main
-from nanofb.sim import CONTROLLERS, simulate
+from nanofb.sim import CONTROLLERS, REASONS, simulate
 from nanofb.sim import _dask as sim_dask
 from nanofb.sweep import SweepAxis, SweepResult, parse_axis, sweep, with_value
 from nanofb.validate import stick_slip
@@ -148,7 +148,7 @@ def test_netcdf_dims_units_attrs_round_trip(reference, tmp_path):
     back = SweepResult.from_netcdf(path)
     xr.testing.assert_identical(back.ds, reference.ds)
     ds = back.ds
-    assert dict(ds.sizes) == {"controller.k_I": 3, "controller.k_x": 3, "status": 5}
+    assert dict(ds.sizes) == {"controller.k_I": 3, "controller.k_x": 3, "status": len(REASONS)}
     assert ds["controller.k_x"].attrs["units"] == "nN/nm" and ds["controller.k_x"].attrs["spacing"] == "log"
     for name, unit in (("mean_error", "nm"), ("mean_error_se", "nm"), ("sigma_x", "nm"),
                        ("sigma_x_se", "nm"), ("stick_slip_index", "1"), ("wall_time", "s")):
@@ -169,10 +169,10 @@ def test_plot_handles(reference):
     p = PN.plant
     np.testing.assert_allclose(y, p.F_f1 * (p.k_c + np.asarray(x)) / (p.m * PN.motion.v_star), rtol=1e-9)
     plt.close(h.figure)
-    one = sweep(WN, x="plant.F_f2:0:0.5:2", controller="open-loop", n_paths=2, t_end=0.05, progress=False)
+    one = sweep(WN, x="plant.F_f2:0:0.5:2", controller="open-loop", n_paths=3, t_end=0.05, progress=False)
     h1 = one.plot("sigma_x")
     assert h1.boundary == [] and "one swept key" in h1.boundary_note
-    two = sweep(WN, x="plant.F_f2:0:0.5:2", y="controller.k_x:1:2:2", controller="open-loop", n_paths=2,
+    two = sweep(WN, x="plant.F_f2:0:0.5:2", y="controller.k_x:1:2:2", controller="open-loop", n_paths=3,
                 t_end=0.05, progress=False)
     h2 = two.plot("mean_error")
     assert h2.boundary == [] and h2.boundary_note.startswith("no linear stability boundary for plant.F_f2")
@@ -183,10 +183,10 @@ def test_plot_handles(reference):
 
 def test_progress_bar_over_cells(capsys, monkeypatch):
     monkeypatch.delenv("NANOFB_NO_PROGRESS", raising=False)
-    sweep(WN, x="controller.k_x:1:2:2", controller="open-loop", n_paths=2, t_end=0.01)
+    sweep(WN, x="controller.k_x:1:2:2", controller="open-loop", n_paths=3, t_end=0.01)
     err = capsys.readouterr().err
     assert "sweep open-loop" in err and "/2 [" in err  # one bar over the 2 cells
-    sweep(WN, x="controller.k_x:1:2:2", controller="open-loop", n_paths=2, t_end=0.01, progress=False)
+    sweep(WN, x="controller.k_x:1:2:2", controller="open-loop", n_paths=3, t_end=0.01, progress=False)
     assert capsys.readouterr().err == ""
 
 

@@ -22,6 +22,8 @@ import urllib.request
 from pathlib import Path
 from typing import Any
 
+from .._io import atomic_write_bytes, atomic_write_text
+
 try:
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
@@ -131,9 +133,12 @@ class LabSession:
         # no news or update pop-ups over the page
         settings = Path(env["JUPYTERLAB_SETTINGS_DIR"]) / "@jupyterlab" / "apputils-extension"
         settings.mkdir(parents=True)
-        (settings / "notification.jupyterlab-settings").write_text(
-            '{"fetchNews": "false", "checkForUpdates": false}', encoding="utf-8")
-        with open(self.log_path, "wb") as log:  # the child keeps its own descriptor
+        atomic_write_text(settings / "notification.jupyterlab-settings",
+                          '{"fetchNews": "false", "checkForUpdates": false}')
+        # the server's log: a stream in the throwaway folder, not an output (the child keeps its descriptor)
+        with tempfile.NamedTemporaryFile(dir=self.tmp.name, prefix="lab.", suffix=".log",
+                                         delete=False) as log:
+            self.log_path = Path(log.name)
             self.server = subprocess.Popen(cmd, cwd=root, env=env, stdout=log, stderr=subprocess.STDOUT,
                                            start_new_session=True)
         url = f"http://127.0.0.1:{self.port}/api/status?token={self.token}"
@@ -235,7 +240,4 @@ class LabSession:
         self.driver.execute_script("arguments[0].scrollIntoView({block: 'start'});", box[0])
         out = Path(path)
         out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_name(out.name + ".tmp")
-        tmp.write_bytes(box[0].screenshot_as_png)
-        tmp.replace(out)
-        return out
+        return atomic_write_bytes(out, box[0].screenshot_as_png)

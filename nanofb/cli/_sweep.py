@@ -10,9 +10,9 @@ import argparse
 import json
 import os
 import sys
-from pathlib import Path
 
 from .._inputs import resolve_design
+from .._io import atomic_savefig
 from .._params import DesignError
 from . import UsageError
 from ._simulate import _positive, _seed
@@ -79,17 +79,10 @@ def _save_figure(fig, path: str) -> None:
     """Save to a temporary file in the same folder, then rename it into place."""
     import matplotlib.pyplot as plt  # matplotlib is slow to import: only when drawing
 
-    from ..sweep._store import temp_path  # the sweep layer loads numba: kept out of `nanofb --help`
-
-    fmt = os.path.splitext(path)[1].lstrip(".").lower() or "png"
-    tmp = temp_path(Path(path))
     try:
-        fig.savefig(tmp, format=fmt, dpi=120, bbox_inches="tight")
-        os.replace(tmp, path)
+        atomic_savefig(fig, path, dpi=120, bbox_inches="tight")
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -37,10 +37,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, types
+from numba import types
 from numba.core.registry import CPUDispatcher
 
 from .._params import Design, DesignError
+from ._jit import njit
 
 __all__ = [
     "CompiledController",

@@ -126,8 +126,9 @@ class StepChoice:
 def operating_force(design: Design) -> float:
     """External force [nN] at which the smooth-law tip's mean velocity is ``v*`` (noise included)."""
     p, vs = design.true_plant(), design.motion.v_star
-    vr = math.exp(math.log(2.0 * p.v_1) - p.F_f0 / p.F_f1)
-    F_lin = p.F_f1 * math.asinh(vs / vr)
+    z = math.log(vs) - (math.log(2.0 * p.v_1) - p.F_f0 / p.F_f1)  # log(v*/v_r), v_r = 2 v_1 exp(-F_f0/F_f1)
+    # asinh(e^z) = z + log 2 to double precision beyond z = 40, where e^z or v_r alone may overflow
+    F_lin = p.F_f1 * (z + math.log(2.0) if z > 40.0 else math.asinh(math.exp(z)))
     if p.D_xi == 0:
         return F_lin
     kw = dict(D_xi=p.D_xi, m=p.m, F_f0=p.F_f0, F_f1=p.F_f1, v_1=p.v_1)
@@ -149,6 +150,8 @@ def _slaved_linear_ok(p, V: float, step: StepControl, v_floor: float) -> bool:
     """The kernel's ``_slaved_ok`` at velocity ``V`` (smooth law), for the regime decision."""
     vr = math.exp(math.log(2.0 * p.v_1) - p.F_f0 / p.F_f1)
     ell = math.hypot(V, vr)
+    if ell == 0.0:  # v_r underflows (F_f0/F_f1 > ~700) at rest: Coulomb-like, never linear
+        return False
     cs = p.F_f1 / ell
     c2 = -p.F_f1 * V / ell**3
     var = p.D_xi / (2.0 * p.m * cs)

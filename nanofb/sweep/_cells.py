@@ -11,7 +11,7 @@ from typing import Any
 import numba
 
 from .._params import Design, DesignError
-from ..sim import REASONS, simulate
+from ..sim import MIN_STATIONARY_PATHS, REASONS, simulate
 from ..validate import STICK_SLIP_THRESHOLD, stick_slip
 
 __all__ = ["METRICS", "STICK_SLIP_FLAGS", "run_cell", "failed_record"]
@@ -101,7 +101,7 @@ def run_cell(index: int, design: Design, options: dict[str, Any], window: tuple[
     rec = _blank(index, fingerprint)
     rec["status"] = res.status_counts()
     n = int(res.ds.sizes["path"])
-    if res.n_ok < 2:
+    if res.n_ok < MIN_STATIONARY_PATHS:
         lost = ", ".join(f"{k} {v}" for k, v in sorted(rec["status"].items()) if k != REASONS[0])
         rec["failure"] = f"{res.n_ok} of {n} paths reached t_end ({lost}): no statistics"
     else:

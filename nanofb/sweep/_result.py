@@ -11,13 +11,13 @@ import numpy as np
 import xarray as xr
 
 from .._design_file import loads_design
+from .._io import atomic_path
 from .._params import Design
 from ..sim import REASONS
 from ..sim._result import _ENGINE
 from ._axes import SweepAxis
 from ._cells import METRICS, STICK_SLIP_FLAGS
 from ._plot import plot_sweep
-from ._store import temp_path
 
 __all__ = ["SweepResult", "build_dataset"]
 
@@ -114,16 +114,9 @@ class SweepResult:
 
     def to_netcdf(self, path: str | os.PathLike[str]) -> Path:
         """Write the Dataset to netCDF: a temporary file in the same folder, renamed into place."""
-        p = Path(path)
-        tmp = temp_path(p)
-        try:
+        with atomic_path(path) as tmp:
             self.ds.to_netcdf(tmp, engine=_ENGINE)
-            os.replace(tmp, p)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        return p
+        return Path(path)
 
     @classmethod
     def from_netcdf(cls, path: str | os.PathLike[str]) -> SweepResult:

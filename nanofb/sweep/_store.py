@@ -8,46 +8,21 @@ repeats the full fingerprint and its index, and a file that does not match is re
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
-__all__ = ["CellStore", "fingerprint", "write_atomic", "temp_path"]
+from .._io import atomic_write_bytes
+
+__all__ = ["CellStore", "fingerprint"]
 
 
 def fingerprint(settings: dict[str, Any]) -> str:
     """SHA-256 of the canonical JSON of ``settings``."""
     text = json.dumps(settings, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
-
-
-def temp_path(path: Path) -> str:
-    """A new empty file next to ``path`` (same folder, hidden name), with the umask's usual mode."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(tmp, 0o666 & ~mask)
-    return tmp
-
-
-def write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to a temporary file in ``path``'s folder, then rename it into place."""
-    tmp = temp_path(path)
-    try:
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
 
 
 def _clean(value: Any) -> Any:
@@ -87,7 +62,7 @@ class CellStore:
         meta = self.dir / "settings.json"
         if not meta.exists():
             doc = {"fingerprint": self.fingerprint, "settings": self._settings}
-            write_atomic(meta, json.dumps(_clean(doc), indent=1, sort_keys=True).encode())
+            atomic_write_bytes(meta, json.dumps(_clean(doc), indent=1, sort_keys=True).encode())
         self._ready = True
 
     def path(self, index: int) -> Path:
@@ -112,4 +87,4 @@ class CellStore:
         """Store a finished cell (atomically; a rerun of the same cell replaces it)."""
         self._prepare()
         data = json.dumps(_clean(record), sort_keys=True, allow_nan=False).encode()
-        write_atomic(self.path(int(record["index"])), data)
+        atomic_write_bytes(self.path(int(record["index"])), data)
