@@ -28,6 +28,7 @@ import argparse
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -107,6 +108,7 @@ def sigma_ratio(x: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
 
 
 def main() -> None:
+    """Parse the options, run both kernels, print the tables (the exported package is removed)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--baseline", default=BASELINE, help=f"git revision of the old kernel ({BASELINE})")
     ap.add_argument("--ref-dt", type=float, default=1e-3 / 2048, help="step of the converged reference [s]")
@@ -124,6 +126,13 @@ def main() -> None:
     t_end = 2.0 if args.quick else args.t_end
     t_acc = 0.25 if args.quick else 1.0
     old = _export(args.baseline)
+    try:
+        _run(args, old, t_end, t_acc)
+    finally:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _run(args: argparse.Namespace, old: Path, t_end: float, t_acc: float) -> None:
     # (kernel, step options): both kernels at the same setting; --step-option adds the new one at another
     kernels = {"old": (old, {}), "new": (ROOT, {})}
     if args.step_option:
