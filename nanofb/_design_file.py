@@ -30,13 +30,14 @@ from ._params import (
     Initial,
     Motion,
     Plant,
+    Spec,
     Uncertainty,
     square_of_decimal,
 )
 from ._quantity import _show, parse_quantity
 from ._ranges import check_ranges
 
-__all__ = ["load_design", "loads_design", "dump_design", "design_to_toml", "parse_quantity", "ACCEPTED_KEYS",
+__all__ = ["load_design", "loads_design", "dump_design", "design_to_toml", "parse_quantity", "ACCEPTED_KEYS", "CHOICE_KEYS",
            "MAX_FILE_BYTES", "MAX_NAME_CHARS"]
 
 _SECTIONS: dict[str, type] = {
@@ -45,14 +46,22 @@ _SECTIONS: dict[str, type] = {
     "controller": ControllerParams,
     "uncertainty": Uncertainty,
     "initial": Initial,
+    "spec": Spec,
 }
 _REQUIRED = ("plant", "motion", "controller")
 
 #: Accepted keys per section with their internal unit (any unit of the same
 #: dimension is accepted). ``sqrt_D_xi`` / ``sqrt_D_eta`` [nN s**0.5] are
 #: alternatives to ``D_xi`` / ``D_eta``.
+#: Keys that are not quantities: a string from a list of choices, or a TOML boolean ("bool").
+CHOICE_KEYS: dict[tuple[str, str], tuple[str, ...] | str] = {
+    ("controller", "estimator"): ("paper", "direct", "kalman"),
+    ("controller", "feedforward"): "bool",
+    ("spec", "stick_slip"): ("forbid", "allow"),
+    ("spec", "robust"): "bool",
+}
 ACCEPTED_KEYS: dict[str, dict[str, str]] = {
-    sec: {f.name: UNITS[f.name] for f in fields(cls)} for sec, cls in _SECTIONS.items()
+    sec: {f.name: UNITS.get(f.name, "choice") for f in fields(cls)} for sec, cls in _SECTIONS.items()
 }
 ACCEPTED_KEYS["plant"]["sqrt_D_xi"] = "nN*s**0.5"
 ACCEPTED_KEYS["plant"]["sqrt_D_eta"] = "nN*s**0.5"
@@ -208,6 +217,9 @@ def _from_dict(doc: dict[str, Any], default_name: str) -> Design:
                 raise DesignError(
                     f"{sec}.{key}", f"unknown key (accepted: {', '.join(sorted(accepted))})"
                 )
+            if (sec, key) in CHOICE_KEYS:
+                values[key] = _parse_choice(raw, CHOICE_KEYS[(sec, key)], f"{sec}.{key}")
+                continue
             val = parse_quantity(raw, accepted[key], f"{sec}.{key}")
             if key.startswith("sqrt_"):
                 base = key[5:]
@@ -229,8 +241,23 @@ def _from_dict(doc: dict[str, Any], default_name: str) -> Design:
     return Design(name=name, **parts)
 
 
-def _fmt(value: float, unit: str) -> str:
-    return f"{value!r} {unit}"
+def _parse_choice(raw: Any, choices: tuple[str, ...] | str, key: str) -> Any:
+    """A TOML boolean (``choices == "bool"``) or one string of ``choices``."""
+    if choices == "bool":
+        if not isinstance(raw, bool):
+            raise DesignError(key, f"expected true or false (a TOML boolean), got {_show(raw)}")
+        return raw
+    if not isinstance(raw, str) or raw not in choices:
+        extra = (" (ideal/analysis are idealizations a design may not choose: pass --controller to "
+                 "simulate/validate instead)" if raw in ("ideal", "analysis") else "")
+        raise DesignError(key, f"expected one of {', '.join(map(repr, choices))}, got {_show(raw)}{extra}")
+    return raw
+
+
+def _fmt(value: Any, unit: str) -> Any:
+    if isinstance(value, bool | str):
+        return value
+    return float(value) if unit == "1" else f"{value!r} {unit}"
 
 
 def _comment_line(line: str) -> str:
@@ -258,11 +285,15 @@ def design_to_toml(design: Design, comment: str | None = None) -> str:
         "controller": design.controller,
         "uncertainty": design.uncertainty,
         "initial": design.initial,
+        "spec": design.spec,
     }
+    defaults = {"controller": {"estimator": "paper", "feedforward": True}}
     for sec, obj in sections.items():
         if obj is None:
             continue
-        doc[sec] = {key: _fmt(value, UNITS[key]) for key, value in asdict(obj).items() if value is not None}
+        skip = defaults.get(sec, {})
+        doc[sec] = {key: _fmt(value, UNITS.get(key, "1")) for key, value in asdict(obj).items()
+                    if value is not None and not (key in skip and skip[key] == value)}
     head = [_comment_line(c) for c in comment.splitlines()] if comment else []
     text = "\n".join(head + [""] if head else []) + tomli_w.dumps(doc)
     back = loads_design(text, "<written design>")

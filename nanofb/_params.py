@@ -20,6 +20,9 @@ __all__ = [
     "Plant",
     "Motion",
     "ControllerParams",
+    "DESIGN_ESTIMATORS",
+    "Spec",
+    "STICK_SLIP_CHOICES",
     "Uncertainty",
     "Initial",
     "Design",
@@ -50,6 +53,23 @@ UNITS: dict[str, str] = {
     "T": "s",
     "Ts": "s",
     "gamma_ft": "1/s",
+    # controller choice (estimator options)
+    "lowpass_tau": "s",
+    "kalman_design_phase": "rad",
+    "kalman_disturbance": "nN**2/s",
+    # spec
+    "sigma_x_max": "nm",
+    "mean_error_max": "nm",
+    "stick_slip_threshold": "1",
+    "Ts_min": "s",
+    "k_x_min": "nN/nm",
+    "k_x_max": "nN/nm",
+    "k_I_min": "nN/(nm*s)",
+    "k_I_max": "nN/(nm*s)",
+    "T_min": "s",
+    "T_max": "s",
+    "gamma_ft_min": "1/s",
+    "gamma_ft_max": "1/s",
     # uncertainty
     "Dk_c": "nN/nm",
     "DF_f0": "nN",
@@ -80,6 +100,7 @@ _SI: dict[str, tuple[str, float]] = {
     "nm**2": ("m**2", 1e-18),
     "nm**2/s**2": ("m**2/s**2", 1e-18),
     "nN/(nm*kg)": ("1/s**2", 1.0),
+    "nN**2/s": ("N**2/s", 1e-18),
 }
 SI_UNITS = {unit: si for unit, (si, _) in _SI.items()}
 
@@ -111,6 +132,7 @@ _DISPLAY: dict[str, tuple[str, float]] = {
     "m/s": ("nm/s", 1e9),
     "N": ("nN", 1e9),
     "N**2*s": ("nN**2*s", 1e18),
+    "N**2/s": ("nN**2/s", 1e18),
     "m**2": ("nm**2", 1e18),
     "m**2/s**2": ("nm**2/s**2", 1e18),
 }
@@ -299,9 +321,20 @@ class Motion:
         _check(self, "motion", {"v_star": "positive"})
 
 
+#: Estimators a design may choose (``controller.estimator``). ``ideal`` and ``analysis`` are
+#: labelled idealizations (not realizable): simulate/validate controller choices, never a design's.
+DESIGN_ESTIMATORS = ("paper", "direct", "kalman")
+
+#: ``spec.stick_slip`` values.
+STICK_SLIP_CHOICES = ("forbid", "allow")
+
+#: The controller fields that are gains/filter numbers (the rest choose the estimator).
+_GAIN_FIELDS = ("k_x", "k_I", "T", "gamma_ft", "Ts")
+
+
 @dataclass(frozen=True)
 class ControllerParams:
-    """Gains and filter of the paper's ``Real-time feedback control``.
+    """Gains and filter of the paper's ``Real-time feedback control``, and the estimator choice.
 
     Parameters
     ----------
@@ -317,6 +350,20 @@ class ControllerParams:
         Controller sample period [s] (zero-order hold), ``T / n`` for an integer
         ``n``; ``None`` (default) means ``T / 100``. The paper's analysis is in
         continuous time and gives no value; see :attr:`sample_period`.
+    estimator : str
+        ``controller.estimator``: ``"paper"`` (the paper's window filter, default), ``"direct"``
+        or ``"kalman"`` (:mod:`nanofb.estimators`). ``ideal``/``analysis`` are idealizations a
+        design may not choose.
+    feedforward : bool
+        ``controller.feedforward``: the law's lattice feed-forward ``F_f2 sin(2 pi xhat/a)`` on
+        (default, the paper) or off.
+    lowpass_tau : float or None
+        ``controller.lowpass_tau`` [s]: low-pass time constant of the ``direct`` estimator.
+    kalman_design_phase : float or None
+        ``controller.kalman_design_phase`` [rad]: lattice phase the ``kalman`` gain is designed at
+        (default the filter's own, pi).
+    kalman_disturbance : float or None
+        ``controller.kalman_disturbance`` [nN^2/s]: random-walk intensity of an estimated constant force.
     """
 
     k_x: float
@@ -324,21 +371,145 @@ class ControllerParams:
     T: float
     gamma_ft: float
     Ts: float | None = None
+    estimator: str = "paper"
+    feedforward: bool = True
+    lowpass_tau: float | None = None
+    kalman_design_phase: float | None = None
+    kalman_disturbance: float | None = None
 
     def __post_init__(self) -> None:
         rules = {"k_x": "nonnegative", "k_I": "nonnegative", "T": "positive", "gamma_ft": "nonnegative"}
         if self.Ts is not None:
             rules["Ts"] = "positive"
+        for key, rule in (("lowpass_tau", "positive"), ("kalman_design_phase", "any"),
+                          ("kalman_disturbance", "positive")):
+            if getattr(self, key) is not None:
+                rules[key] = rule
         _check(self, "controller", rules)
         if self.Ts is not None and integer_ratio(self.T, self.Ts) is None:
             raise DesignError(
                 "controller.Ts", f"T = {self.T:g} s must be an integer multiple of Ts = {self.Ts:g} s"
             )
+        if not isinstance(self.estimator, str) or self.estimator not in DESIGN_ESTIMATORS:
+            extra = (" (ideal/analysis are idealizations: choose them with --controller, not in a design)"
+                     if self.estimator in ("ideal", "analysis") else "")
+            raise DesignError("controller.estimator", f"must be one of {', '.join(DESIGN_ESTIMATORS)}, "
+                              f"got {self.estimator!r}{extra}")
+        if not isinstance(self.feedforward, bool):
+            raise DesignError("controller.feedforward", f"must be true or false, got {self.feedforward!r}")
+        if self.lowpass_tau is not None and self.estimator != "direct":
+            raise DesignError("controller.lowpass_tau", f"is for the direct estimator only, not {self.estimator!r}")
+        for key in ("kalman_design_phase", "kalman_disturbance"):
+            if getattr(self, key) is not None and self.estimator != "kalman":
+                raise DesignError(f"controller.{key}", f"is for the kalman estimator only, not {self.estimator!r}")
 
     @property
     def sample_period(self) -> float:
         """The sample period [s]: ``Ts``, or ``T / 100`` when it is not set."""
         return self.Ts if self.Ts is not None else self.T / 100.0
+
+    def gains(self) -> dict[str, float]:
+        """The numeric fields ``k_x``, ``k_I``, ``T``, ``gamma_ft`` (and ``Ts`` when set)."""
+        return {k: getattr(self, k) for k in _GAIN_FIELDS if getattr(self, k) is not None}
+
+    def choice(self) -> dict[str, Any]:
+        """The estimator choice as keywords of :func:`nanofb.sim.design_controller`."""
+        return {"estimator": self.estimator, "feedforward": self.feedforward, "lowpass_tau": self.lowpass_tau,
+                "kalman_design_phase": self.kalman_design_phase, "kalman_disturbance": self.kalman_disturbance}
+
+    def estimator_params(self) -> dict[str, float]:
+        """Parameters of :func:`nanofb.estimators.estimator_choice` for the chosen estimator."""
+        out: dict[str, float] = {}
+        if self.lowpass_tau is not None:
+            out["tau"] = self.lowpass_tau
+        if self.kalman_design_phase is not None:
+            out["design_phase"] = self.kalman_design_phase
+        if self.kalman_disturbance is not None:
+            out["disturbance"] = self.kalman_disturbance
+        return out
+
+
+@dataclass(frozen=True)
+class Spec:
+    """What a design must achieve (the design file's ``[spec]``); ``None`` means the default.
+
+    Parameters
+    ----------
+    sigma_x_max : float or None
+        Largest stationary spread of ``x - x*`` [nm]; default ``a/4``.
+    mean_error_max : float or None
+        Largest stationary ``|E(x) - x*|`` [nm]; default ``a/4``.
+    stick_slip : str
+        ``"forbid"`` (default) or ``"allow"``: the windowed-velocity stick-slip index must stay
+        below ``stick_slip_threshold`` on every run.
+    stick_slip_threshold : float
+        Threshold of the stick-slip index (default 2).
+    Ts_min : float
+        Fastest sample period the controller hardware allows [s] (default 1 us).
+    k_x_min, k_x_max : float or None
+        Bounds on ``k_x`` [nN/nm] (a design search stays inside).
+    k_I_min, k_I_max : float or None
+        Bounds on ``k_I`` [nN/(nm s)].
+    T_min, T_max : float or None
+        Bounds on the window ``T`` [s].
+    gamma_ft_min, gamma_ft_max : float or None
+        Bounds on ``gamma_ft`` [1/s].
+    robust : bool or None
+        The spec must hold over the ``[uncertainty]`` box (nominal, corners, seeded samples);
+        default: true when the design has an uncertainty section.
+    """
+
+    sigma_x_max: float | None = None
+    mean_error_max: float | None = None
+    stick_slip: str = "forbid"
+    stick_slip_threshold: float = 2.0
+    Ts_min: float = 1e-6
+    k_x_min: float | None = None
+    k_x_max: float | None = None
+    k_I_min: float | None = None
+    k_I_max: float | None = None
+    T_min: float | None = None
+    T_max: float | None = None
+    gamma_ft_min: float | None = None
+    gamma_ft_max: float | None = None
+    robust: bool | None = None
+
+    def __post_init__(self) -> None:
+        rules = {"stick_slip_threshold": "positive", "Ts_min": "positive"}
+        for key, rule in (("sigma_x_max", "positive"), ("mean_error_max", "positive"),
+                          ("k_x_min", "nonnegative"), ("k_x_max", "nonnegative"),
+                          ("k_I_min", "nonnegative"), ("k_I_max", "nonnegative"),
+                          ("T_min", "positive"), ("T_max", "positive"),
+                          ("gamma_ft_min", "nonnegative"), ("gamma_ft_max", "nonnegative")):
+            if getattr(self, key) is not None:
+                rules[key] = rule
+        _check(self, "spec", rules)
+        if not isinstance(self.stick_slip, str) or self.stick_slip not in STICK_SLIP_CHOICES:
+            raise DesignError("spec.stick_slip", f"must be one of {', '.join(STICK_SLIP_CHOICES)}, "
+                              f"got {self.stick_slip!r}")
+        if self.robust is not None and not isinstance(self.robust, bool):
+            raise DesignError("spec.robust", f"must be true or false, got {self.robust!r}")
+        for name in ("k_x", "k_I", "T", "gamma_ft"):
+            lo, hi = getattr(self, f"{name}_min"), getattr(self, f"{name}_max")
+            if lo is not None and hi is not None and not lo <= hi:
+                raise DesignError(f"spec.{name}_min", f"{lo:g} {UNITS[name]} exceeds {name}_max = {hi:g} {UNITS[name]}")
+
+    def sigma_x_limit(self, design: Design) -> float:
+        """``sigma_x_max`` [nm], default ``a/4`` of ``design``."""
+        return design.plant.a / 4.0 if self.sigma_x_max is None else self.sigma_x_max
+
+    def mean_error_limit(self, design: Design) -> float:
+        """``mean_error_max`` [nm], default ``a/4`` of ``design``."""
+        return design.plant.a / 4.0 if self.mean_error_max is None else self.mean_error_max
+
+    def is_robust(self, design: Design) -> bool:
+        """Whether the spec must hold over the uncertainty box (default: the design has one)."""
+        return design.uncertainty is not None if self.robust is None else bool(self.robust and
+                                                                              design.uncertainty is not None)
+
+    def bounds(self, name: str) -> tuple[float | None, float | None]:
+        """``(min, max)`` of ``k_x``, ``k_I``, ``T`` or ``gamma_ft`` (``None``: unbounded)."""
+        return getattr(self, f"{name}_min"), getattr(self, f"{name}_max")
 
 
 @dataclass(frozen=True)
@@ -391,6 +562,7 @@ class Design:
     uncertainty: Uncertainty | None = None
     initial: Initial = field(default_factory=Initial)
     name: str = "design"
+    spec: Spec | None = None
 
     def __post_init__(self) -> None:
         for attr, cls in (
@@ -403,6 +575,8 @@ class Design:
                 raise DesignError(attr, f"expected {cls.__name__}")
         if self.uncertainty is not None and not isinstance(self.uncertainty, Uncertainty):
             raise DesignError("uncertainty", "expected Uncertainty or None")
+        if self.spec is not None and not isinstance(self.spec, Spec):
+            raise DesignError("spec", "expected Spec or None")
         if self.uncertainty is not None:
             for name in ("k_c", "F_f1", "F_f2", "v_1", "a"):
                 true = getattr(self.plant, name) + getattr(self.uncertainty, f"D{name}")
@@ -412,6 +586,11 @@ class Design:
                     )
 
     # ------------------------------------------------------------------ views
+    @property
+    def spec_or_default(self) -> Spec:
+        """The design's :class:`Spec`, or the default one when it has no ``[spec]``."""
+        return self.spec if self.spec is not None else Spec()
+
     @property
     def v0(self) -> float:
         """Initial velocity [nm/s] (``v_star`` unless set)."""
@@ -438,7 +617,7 @@ class Design:
         out: dict[str, float] = {}
         out.update(asdict(self.plant))
         out.update(asdict(self.motion))
-        out.update(asdict(self.controller))
+        out.update(self.controller.gains())
         out["Ts"] = self.controller.sample_period
         out.update(asdict(self.uncertainty or Uncertainty()))
         return out

@@ -101,7 +101,11 @@ FILE_UNITS: dict[str, str] = {
     "D_xi": "nN**2*s", "D_eta": "nN**2*s", "sqrt_D_xi": "nN*s**0.5", "sqrt_D_eta": "nN*s**0.5",
     "v_star": "nm/s", "k_x": "N/m", "k_I": "N/(m*s)", "T": "s", "Ts": "s", "gamma_ft": "1/s",
     "Dk_c": "N/m", "DF_f0": "nN", "DF_f1": "nN", "DF_f2": "nN", "Dv_1": "nm/s", "Da": "nm", "Dphi": "rad",
-    "x0": "nm", "v0": "nm/s", "dxhat0": "nm",
+    "x0": "nm", "v0": "nm/s", "dxhat0": "nm", "lowpass_tau": "s", "kalman_design_phase": "rad",
+    "kalman_disturbance": "nN**2/s", "sigma_x_max": "nm", "mean_error_max": "nm", "Ts_min": "s",
+    "stick_slip_threshold": "1",
+    **{f"{k}_{e}": u for k, u in (("k_x", "N/m"), ("k_I", "N/(m*s)"), ("T", "s"), ("gamma_ft", "1/s"))
+       for e in ("min", "max")},
 }
 
 
@@ -150,8 +154,12 @@ def example_toml(design: Design, *, description: str | None = None) -> str:
     lines += [_noise_line("D_xi", p.D_xi), _noise_line("D_eta", p.D_eta)]
     lines += ["", "[motion]", f'v_star = "{_number(design.motion.v_star)} {FILE_UNITS["v_star"]}"']
     lines += ["", "[controller]"]
-    lines += [f'{k} = "{_number(v)} {FILE_UNITS[k]}"' for k, v in asdict(design.controller).items()
-              if v is not None]
+    c = design.controller
+    lines += [f'{k} = "{_number(v)} {FILE_UNITS[k]}"' for k, v in c.gains().items()]
+    if c.estimator != "paper" or not c.feedforward:
+        lines += [f"estimator = {json.dumps(c.estimator)}", f"feedforward = {str(c.feedforward).lower()}"]
+    lines += [f'{k} = "{_number(getattr(c, k))} {FILE_UNITS[k]}"'
+              for k in ("lowpass_tau", "kalman_design_phase", "kalman_disturbance") if getattr(c, k) is not None]
     if design.controller.Ts is None:
         Ts = _number(design.controller.sample_period)
         lines.append(f'# Ts = "{Ts} s"   # sample period; default T/100')
@@ -159,6 +167,17 @@ def example_toml(design: Design, *, description: str | None = None) -> str:
         lines += ["", "[uncertainty]",
                   "# true plant = nominal + these signed offsets; the robust analysis uses |D|"]
         lines += [f'{k} = "{_number(v)} {FILE_UNITS[k]}"' for k, v in asdict(design.uncertainty).items()]
+    if design.spec is not None:
+        lines += ["", "[spec]", "# what the design must achieve (README, \"Design files\"); absent keys: defaults"]
+        for k, v in asdict(design.spec).items():
+            if isinstance(v, str):
+                lines.append(f"{k} = {json.dumps(v)}")
+            elif isinstance(v, bool):
+                lines.append(f"{k} = {str(v).lower()}")
+            elif k == "stick_slip_threshold":
+                lines.append(f"{k} = {_number(v)}")
+            elif v is not None:
+                lines.append(f'{k} = "{_number(v)} {FILE_UNITS[k]}"')
     lines += ["", "[initial]"]
     for k, v in asdict(design.initial).items():
         if v is None:

@@ -38,11 +38,19 @@ RANGES: dict[str, tuple[float, float]] = {
     "x0": (0.0, 1e9),
     "v0": (1e-6, 1e9),
     "dxhat0": (0.0, 1e9),
+    "lowpass_tau": (1e-9, 1e6),
+    "kalman_disturbance": (1e-30, 1e30),
+    "Ts_min": (1e-9, 1e6),
+    "sigma_x_max": (1e-9, 1e9),
+    "mean_error_max": (1e-9, 1e9),
+    "stick_slip_threshold": (1.0, 1e6),
 }
+for _name in ("k_x", "k_I", "T", "gamma_ft"):  # the spec's bounds lie in the parameter's own range
+    RANGES[f"{_name}_min"] = RANGES[f"{_name}_max"] = RANGES[_name]
 
 
 #: Parameters whose sign is free: :data:`RANGES` bounds their magnitude.
-_SIGNED = frozenset({"F_f0", "x0", "dxhat0", "Dphi"})
+_SIGNED = frozenset({"F_f0", "x0", "dxhat0", "Dphi", "kalman_design_phase"})
 
 
 def _in_range(name: str, value: float) -> bool:
@@ -64,7 +72,7 @@ def check_ranges(design: Design) -> None:
     initial state; the design-file loader calls it.
     """
     groups = (("plant", design.plant), ("motion", design.motion), ("controller", design.controller),
-              ("initial", design.initial), ("uncertainty", design.uncertainty))
+              ("initial", design.initial), ("uncertainty", design.uncertainty), ("spec", design.spec))
     for section, obj in groups:
         if obj is None:
             continue

@@ -7,7 +7,7 @@ import contextlib
 import os
 import signal
 import threading
-from dataclasses import replace
+from dataclasses import fields, replace
 from pathlib import Path
 
 import pint
@@ -15,7 +15,7 @@ import pytest
 
 from nanofb import PRESETS
 from nanofb._design_file import MAX_FILE_BYTES, design_to_toml, dump_design, load_design, loads_design
-from nanofb._params import DesignError
+from nanofb._params import DesignError, Spec
 from nanofb._quantity import MAX_EXPONENT, parse_quantity
 from nanofb._ranges import RANGES, check_ranges
 from nanofb.cli import main
@@ -168,12 +168,17 @@ CASES = [(name, lo, hi) for name, (lo, hi) in RANGES.items() if name not in ("Dp
 _SECTION = {"k_c": "plant", "m": "plant", "F_f0": "plant", "F_f1": "plant", "F_f2": "plant", "v_1": "plant",
             "a": "plant", "D_xi": "plant", "D_eta": "plant", "v_star": "motion", "k_x": "controller",
             "k_I": "controller", "T": "controller", "Ts": "controller", "gamma_ft": "controller",
-            "x0": "initial", "v0": "initial", "dxhat0": "initial"}
+            "x0": "initial", "v0": "initial", "dxhat0": "initial", "lowpass_tau": "controller",
+            "kalman_disturbance": "controller"}
+_SECTION.update({f.name: "spec" for f in fields(Spec)})
 
 
 def _set(design, name, value):
     sec = _SECTION[name]
-    extra = {"T": {"Ts": None}, "Ts": {"T": max(value, 0.1)}}.get(name, {})  # keep T a multiple of Ts
+    extra = {"T": {"Ts": None}, "Ts": {"T": max(value, 0.1)},  # keep T a multiple of Ts
+             "lowpass_tau": {"estimator": "direct"}, "kalman_disturbance": {"estimator": "kalman"}}.get(name, {})
+    if sec == "spec":
+        return replace(design, spec=Spec(**{name: value}))
     return replace(design, **{sec: replace(getattr(design, sec), **{name: value, **extra})})
 
 

@@ -36,7 +36,7 @@ from ._kernel import (
     workspace,
 )
 from ._preflight import WINDOW_CONTROLLERS, RunCost, RunGuard, check_cost, default_stride, run_cost
-from ._registry import CONTROLLERS, ControllerEntry
+from ._registry import CONTROLLERS, ControllerEntry, design_controller
 from ._result import SimResult, build_dataset
 from ._step_choice import choose_step, default_dt
 from ._steps import (
@@ -101,7 +101,7 @@ def _apply_threads() -> None:
 def simulate(
     design: Design,
     *,
-    controller: str | ControllerEntry | CompiledController | Callable[..., PythonController] = "paper",
+    controller: str | ControllerEntry | CompiledController | Callable[..., PythonController] | None = None,
     t_end: float = 20.0,
     n_paths: int = 20,
     seed: int = 0,
@@ -127,8 +127,10 @@ def simulate(
     design : Design
         Plant (the true plant ``design.true_plant()`` is integrated), motion,
         controller gains, uncertainty and initial state.
-    controller : str, ControllerEntry, CompiledController or callable
-        A key of :data:`CONTROLLERS` (``open-loop``, ``paper``, ``paper-zoh``,
+    controller : str, ControllerEntry, CompiledController, callable or None
+        ``None`` (default): the design's own choice, ``controller.estimator``,
+        ``controller.feedforward``, ... (:func:`design_controller`; ``paper`` unless the design
+        file chooses another). A key of :data:`CONTROLLERS` (``open-loop``, ``paper``, ``paper-zoh``,
         ``analysis``, ``ideal``, ``direct``, ``kalman``, or one added by
         :func:`register_controller`), a :class:`ControllerEntry` (one with options bound:
         :func:`controller_factory`, e.g. ``controller_factory("direct", tau=1e-3)``), a
@@ -198,6 +200,8 @@ def simulate(
     """
     if not isinstance(design, Design):
         raise TypeError(f"design must be a Design, got {type(design).__name__}")
+    if controller is None:
+        controller = design_controller(**design.controller.choice())
     if scheduler is not None:  # every other parameter of this call goes unchanged to each chunk
         options = {k: v for k, v in locals().items() if k not in ("design", "scheduler", "chunk_paths")}
         from ._dask import simulate_distributed  # Dask is optional and heavy: only when asked for
@@ -452,7 +456,7 @@ def _cost(design: Design, label: str, controller: str, n_paths: int, t_end: floa
 def simulation_cost(
     design: Design,
     *,
-    controller: str = "paper",
+    controller: str | None = None,
     t_end: float = 20.0,
     n_paths: int = 20,
     dt: float | None = None,
@@ -465,6 +469,8 @@ def simulation_cost(
     not validated (``simulate`` does that). ``validate`` and ``reproduce`` sum
     the costs of their runs and pass the sum to ``check_cost``.
     """
+    if controller is None:
+        controller = design_controller(**design.controller.choice()).name
     Ts = float(Ts) if Ts is not None else design.controller.sample_period
     dt = float(dt) if dt is not None else default_dt(design, Ts)
     label = f"simulate {design.name} ({controller})"

@@ -30,6 +30,8 @@ class RunSettings:
         ``T/100`` close to an eighth of the stick-slip window ``a/(4 v*)``.
     progress : bool
         Show progress bars (also off when ``NANOFB_NO_PROGRESS`` is set).
+    scheduler : optional
+        A Dask scheduler for the ensembles (``simulate(scheduler=...)``); default local threads.
     force : bool
         Run even when the cost pre-flight finds the runs absurdly long or large
         (:func:`nanofb.sim.check_cost`).
@@ -46,6 +48,7 @@ class RunSettings:
     save_every: float | None = None
     progress: bool = True
     force: bool = False
+    scheduler: Any = None
 
     def __post_init__(self) -> None:
         if (isinstance(self.n_paths, bool) or not isinstance(self.n_paths, int)
@@ -123,7 +126,7 @@ class Runner:
         """Estimated cost of :meth:`run` with these arguments (:func:`nanofb.sim.simulation_cost`)."""
         _, _, n_paths, t_end, _, save_every = self.key(design, controller, n_paths=n_paths, t_end=t_end,
                                                        save_every=save_every)
-        return simulation_cost(design, controller=controller, t_end=t_end, n_paths=n_paths,
+        return simulation_cost(design, controller=getattr(controller, "name", controller), t_end=t_end, n_paths=n_paths,
                                save_every=save_every)
 
     def preflight(self, label: str, plan: list[tuple[Design, str]]) -> RunCost:
@@ -162,7 +165,9 @@ class Runner:
             return self._cache[key]
         _, _, n_paths, t_end, seed, save_every = key
         res = simulate(design, controller=controller, t_end=t_end, n_paths=n_paths, seed=seed,
-                       save_every=save_every, progress=self.progress, force=self.settings.force)
+                       save_every=save_every, progress=self.progress, force=self.settings.force,
+                       scheduler=self.settings.scheduler)
         self._cache[key] = res
-        self.log.append({"design": design.name, "controller": controller, **res.summary()})
+        self.log.append({"design": design.name, "controller": getattr(controller, "name", controller),
+                         **res.summary()})
         return res

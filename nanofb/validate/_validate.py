@@ -1,23 +1,24 @@
-"""``nanofb validate``: the nonlinear simulator against the linear predictions of a design.
+"""``nanofb validate``: the nonlinear simulator judged against the design's spec.
 
-For the design (and each corner of its uncertainty box) an ensemble is run and
-these conditions are evaluated, in the same :class:`~nanofb.check.Condition`
-form as ``nanofb check``:
+For the design (and, when its spec is robust, each corner of its uncertainty box and seeded
+samples inside it) an ensemble is run with the design's own estimator (``controller.estimator``,
+unless ``controller`` names another) and these conditions are evaluated, in the same
+:class:`~nanofb.check.Condition` form as ``nanofb check``, against the spec (:class:`~nanofb.Spec`,
+defaults where the design has no ``[spec]``):
 
 ``no_divergence``
     every path reached ``t_end`` (lhs: failed paths, rhs: 1, relation ``<``).
 ``mean_error``
-    ``|E(x) - x*|`` over the stationary window (second half) against the
-    linear prediction 0 (integral action removes any constant offset), within
-    ``3 SE + atol``; ``atol`` defaults to ``a/20``.
-``sigma_x`` (nominal run only)
-    ``|sigma_x,sim / sigma_x,lin - 1|`` within ``3 SE_rel + rtol`` (``rtol``
-    default 0.2), where ``sigma_x,lin`` solves the Lyapunov equation of the
-    derived error system with ``k_I``. Corners are not compared: their
-    linearization is time-periodic and the frozen-time covariance is not the
-    stationary one.
-``no_stick_slip``
-    stick-slip index (see :class:`~nanofb.validate.StickSlip`) below 2.
+    the 95 % upper confidence bound ``|E(x) - x*| + 1.645 SE`` over the stationary window (second
+    half) against ``spec.mean_error_max`` [nm] (default ``a/4``); linear prediction 0.
+``sigma_x``
+    ``sigma_x + 1.645 SE`` against ``spec.sigma_x_max`` [nm] (default ``a/4``), with the linear
+    predictions beside (the sampled loop's ``dlyap`` and the continuous Lyapunov variance).
+``no_stick_slip`` (unless ``spec.stick_slip = "allow"``)
+    stick-slip index (see :class:`~nanofb.validate.StickSlip`) below ``spec.stick_slip_threshold``.
+
+The default duration is ``10 tau`` of the slowest closed-loop time constant ``tau`` (at most 20 s);
+a shorter ``t_end`` than ``5 tau`` is warned about (:attr:`ValidationResult.notes`).
 """
 
 from __future__ import annotations
@@ -27,16 +28,19 @@ import math
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
+import numpy as np
+
 from .._inputs import InputError
 from .._params import Design, DesignError, Uncertainty
 from .._ranges import check_ranges
 from ..analysis import settled_loop_map
 from ..check import CheckResult, Condition, check_design, check_table_html
-from ..sim import MIN_STATIONARY_PATHS
-from ._metrics import STICK_SLIP_THRESHOLD, linear_prediction, stick_slip, stick_slip_window
+from ..sim import MIN_STATIONARY_PATHS, design_controller
+from ._metrics import stick_slip, stick_slip_window
 from ._runs import Runner, RunSettings
+from ._spec import Z95, SpecPrediction, default_t_end, round_to_samples, spec_prediction, upper_bound
 
-__all__ = ["ValidationResult", "validate_design", "box_corners"]
+__all__ = ["ValidationResult", "validate_design", "box_corners", "box_samples"]
 
 _SRC = "nanofb: nanofb/validate/_validate.py"
 
@@ -48,6 +52,11 @@ class ValidationResult:
     check: CheckResult
     runs: list[dict[str, Any]]
     corners: int
+    samples: int = 0
+    t_end: float = math.nan
+    prediction: SpecPrediction | None = None
+    notes: tuple[str, ...] = ()
+    robust: bool = False
 
     @property
     def all_passed(self) -> bool:
@@ -63,14 +72,24 @@ class ValidationResult:
         d = self.check.to_dict()
         del d["margin"], d["travel"]
         d["corners"] = self.corners
+        d["samples"] = self.samples
+        d["t_end_s"] = self.t_end
+        d["prediction"] = None if self.prediction is None else self.prediction.to_dict()
+        d["notes"] = list(self.notes)
         d["runs"] = self.runs
         return d
 
+    def summary_line(self) -> str:
+        """One line: the verdict, and the uncertainty runs only for a robust spec."""
+        verdict = "VALIDATED" if self.all_passed else "NOT validated"
+        if not self.robust:
+            return f"{verdict} against the spec (nominal plant, t_end = {self.t_end:.6g} s)"
+        return (f"{verdict} against the spec on the nominal plant, {self.corners} uncertainty corners and "
+                f"{self.samples} samples inside the box (t_end = {self.t_end:.6g} s)")
+
     def _repr_html_(self) -> str:
         """Jupyter: the conditions table of the runs, pass/fail coloured."""
-        verdict = "VALIDATED" if self.all_passed else "NOT validated"
-        return check_table_html(self.check, title=f"nanofb validate: {self.check.design} ({verdict}; "
-                                                  f"{self.corners} uncertainty corners)")
+        return check_table_html(self.check, title=f"nanofb validate: {self.check.design} ({self.summary_line()})")
 
     def to_junit_xml(self) -> str:
         """JUnit XML: suite ``nanofb validate <design>``, one test case per condition."""
@@ -100,6 +119,23 @@ def box_corners(design: Design, *, max_corners: int = 16) -> list[Design]:
             out.append(replace(design, uncertainty=Uncertainty(**vals), name=f"{design.name}[{tag}]"))
         except DesignError:
             continue  # a corner with a non-physical true plant is outside the admissible box
+    return out
+
+
+def box_samples(design: Design, n: int, *, seed: int = 0) -> list[Design]:
+    """``n`` designs with offsets drawn uniformly in ``[-|D|, |D|]`` (seeded; non-physical ones skipped)."""
+    if design.uncertainty is None or n <= 0:
+        return []
+    u = design.uncertainty
+    keys = [f.name for f in fields(Uncertainty) if getattr(u, f.name) != 0]
+    rng = np.random.default_rng([int(seed), 11])
+    out = []
+    for i in range(n):
+        vals = {k: float(rng.uniform(-1.0, 1.0)) * abs(getattr(u, k)) for k in keys}
+        try:
+            out.append(replace(design, uncertainty=Uncertainty(**vals), name=f"{design.name}[s{i}]"))
+        except DesignError:
+            continue
     return out
 
 
@@ -135,39 +171,42 @@ def _cond(name, passed, lhs, rhs, unit, desc, relation="<") -> Condition:
 def validate_design(
     design: Design,
     *,
-    controller: str = "paper",
+    controller: str | None = None,
     n_paths: int = 20,
-    t_end: float = 20.0,
+    t_end: float | None = None,
     seed: int = 0,
-    rtol: float = 0.2,
-    atol: float | None = None,
     corners: bool = True,
     max_corners: int = 8,
+    samples: int = 4,
     progress: bool = True,
     force: bool = False,
+    scheduler: Any = None,
 ) -> ValidationResult:
-    """Validate a design by simulation; see the module docstring for the conditions.
+    """Validate a design by simulation against its spec; see the module docstring for the conditions.
 
     Parameters
     ----------
     design : Design
-    controller : str
-        Estimator realization (``paper``, ``analysis``, ``ideal``).
+        Its ``spec`` (or the default :class:`~nanofb.Spec`) is the judge.
+    controller : str or None
+        A controller name of :data:`nanofb.sim.CONTROLLERS` (e.g. the idealizations ``ideal``,
+        ``analysis``); default the design's own choice (:func:`nanofb.sim.design_controller`).
     n_paths : int
         Paths per run.
-    t_end : float
-        Duration [s]; statistics use the second half.
+    t_end : float or None
+        Duration [s], a multiple of ``Ts``; statistics use the second half. Default ``10 tau`` of
+        the slowest closed-loop time constant (at most 20 s).
     seed : int
-    rtol : float
-        Model tolerance on sigma_x relative to the linear prediction.
-    atol : float or None
-        Model tolerance on the mean error [nm]; default ``a/20``.
     corners : bool
-        Also run the corners of the uncertainty box.
+        Also run the corners of the uncertainty box (when the spec is robust).
     max_corners : int
+    samples : int
+        Seeded random plants inside the uncertainty box (when the spec is robust).
     progress : bool
     force : bool
         Run even when the cost pre-flight finds the runs absurdly long or large.
+    scheduler : optional
+        A Dask scheduler for the ensembles (:func:`nanofb.sim.simulate`); default local threads.
 
     Returns
     -------
@@ -177,25 +216,59 @@ def validate_design(
     ------
     DesignError
         A parameter outside the plausible ranges (:func:`nanofb._ranges.check_ranges`).
+    InputError
+        ``t_end`` not a multiple of ``Ts`` or too short for the stick-slip criterion.
     CostError
         The runs together exceed the pre-flight limits (:func:`nanofb.sim.check_cost`)
         and ``force`` is false.
     """
     check_ranges(design)
-    settings = RunSettings(n_paths=n_paths, t_end=t_end, seed=seed, progress=progress, force=force)
-    runner = Runner(settings)
+    spec = design.spec_or_default
     nominal = design.nominal()
-    atol = design.plant.a / 20.0 if atol is None else atol
-    designs = [nominal] + (box_corners(design, max_corners=max_corners) if corners else [])
+    Ts = design.controller.sample_period
+    entry = design_controller(**design.controller.choice()) if controller is None else controller
+    name = getattr(entry, "name", entry)
+    notes: list[str] = []
+    try:
+        est = name if isinstance(entry, str) and name in ("paper", "direct", "kalman", "ideal", "analysis") else None
+        pred = spec_prediction(design, estimator=est) if est or controller is None else None
+    except (DesignError, ValueError, np.linalg.LinAlgError) as exc:
+        pred = None
+        notes.append(f"no sampled-loop prediction: {exc}")
+    tau = pred.tau_slowest if pred is not None else math.inf
+    if t_end is None:
+        t_end = default_t_end(nominal, tau)
+    elif not (isinstance(t_end, int | float) and math.isfinite(t_end) and t_end > 0):
+        raise InputError("t_end", f"must be a positive number of seconds, got {t_end!r}")
+    elif abs(round_to_samples(t_end, Ts) - t_end) > 1e-9 * t_end:
+        raise InputError("t_end", f"{t_end:g} s must be a multiple of Ts = {Ts:g} s "
+                         f"(e.g. {round_to_samples(t_end, Ts):.9g} s)")
+    if math.isfinite(tau) and t_end < 5.0 * tau:
+        notes.append(f"t_end = {t_end:.4g} s is shorter than 5 tau = {5 * tau:.4g} s (slowest closed-loop "
+                     f"time constant tau = {tau:.4g} s): the stationary window may not be stationary")
+    elif not math.isfinite(tau) and pred is not None:
+        notes.append(f"the sampled loop is not stable (spectral radius {pred.spectral_radius:.6g} >= 1): "
+                     "no time constant to size t_end by")
+    robust = spec.is_robust(design)
+    settings = RunSettings(n_paths=n_paths, t_end=float(t_end), seed=seed, progress=progress, force=force,
+                           scheduler=scheduler)
+    runner = Runner(settings)
+    box = box_corners(design, max_corners=max_corners) if (corners and robust) else []
+    inside = box_samples(design, samples, seed=seed) if robust else []
+    designs = [nominal] + box + inside
     w = max(stick_slip_window(d) for d in designs)
     if not t_end / 2 > 9.0 * w / 8.0:
         raise InputError("t_end", f"must exceed {9.0 * w / 4.0:.3g} s: the stick-slip criterion needs the "
                          f"second half of the run longer than 9/8 of its window a/(4 v*) = {w:.3g} s")
-    runner.preflight(f"validate {design.name}", [(d, controller) for d in designs])
-    lin = linear_prediction(nominal)
+    runner.preflight(f"validate {design.name}", [(d, entry) for d in designs])
+    lim_m, lim_s = spec.mean_error_limit(design), spec.sigma_x_limit(design)
+    beside = ""
+    if pred is not None:
+        sx = "unstable" if pred.sigma_x_sampled is None else f"{pred.sigma_x_sampled:.3g} nm"
+        beside = f"; linear prediction: sampled loop ({pred.estimator}) {sx}, continuous {pred.sigma_x_continuous:.3g} nm"
     conds: list[Condition] = []
     for d in designs:
-        res = runner.run(d, controller)
+        res = runner.run(d, entry)
         tag = "" if d is nominal else f"@{d.name.split('[', 1)[-1].rstrip(']')}"
         failed = res.ds.attrs["n_paths"] - res.n_ok
         conds.append(
@@ -205,47 +278,38 @@ def validate_design(
                 failed,
                 1,
                 "paths",
-                f"paths that failed ({res.status_counts()}){_hot_tip_hint(d, controller) if failed else ''}",
+                f"paths that failed ({res.status_counts()}){_hot_tip_hint(d, name) if failed else ''}",
             )
         )
         if res.n_ok < MIN_STATIONARY_PATHS:
             continue
         st = res.stationary()
         err, se = st["mean_error_nm"], st["mean_error_se_nm"]
-        conds.append(
-            _cond(
-                f"mean_error{tag}",
-                abs(err) <= 3 * se + atol,
-                abs(err) * 1e-9,
-                (3 * se + atol) * 1e-9,
-                "m",
-                "stationary |E(x) - x*| vs linear prediction 0",
+        ub = upper_bound(err, se)
+        conds.append(_cond(f"mean_error{tag}", ub <= lim_m, ub * 1e-9, lim_m * 1e-9, "m",
+                           f"|E(x) - x*| = {abs(err):.3g} nm + {Z95:.3g} SE ({se:.2g} nm) vs spec "
+                           f"mean_error_max; linear prediction 0 nm"))
+        sig, sse = st["sigma_x_nm"], st["sigma_x_se_nm"]
+        ub = upper_bound(sig, sse)
+        conds.append(_cond(f"sigma_x{tag}", ub <= lim_s, ub * 1e-9, lim_s * 1e-9, "m",
+                           f"sigma_x sim {sig:.3g} nm + {Z95:.3g} SE ({sse:.2g} nm) vs spec sigma_x_max"
+                           + (beside if d is nominal else "")))
+        if spec.stick_slip == "forbid":
+            slip = stick_slip(res, d, threshold=spec.stick_slip_threshold)
+            conds.append(
+                _cond(
+                    f"no_stick_slip{tag}",
+                    slip.present is False,
+                    slip.index,
+                    spec.stick_slip_threshold,
+                    "1",
+                    "max windowed velocity / v* (quarter lattice period window); fails when "
+                    f"noise-dominated (noise floor {slip.noise_floor:.3g} v*)",
+                )
             )
-        )
-        if d is nominal:
-            s_lin = lin["sigma_x_full_nm"]
-            if math.isfinite(s_lin) and s_lin > 0:
-                rel = abs(st["sigma_x_nm"] / s_lin - 1.0)
-                tol = 3 * st["sigma_x_se_nm"] / s_lin + rtol
-                text = f"sigma_x sim {st['sigma_x_nm']:.3g} nm vs Lyapunov {s_lin:.3g} nm"
-            else:
-                rel, tol = math.nan, rtol
-                text = (f"sigma_x sim {st['sigma_x_nm']:.3g} nm; no Lyapunov variance to compare with "
-                        "(the nominal linearization is not stable)")
-            conds.append(_cond("sigma_x", rel <= tol, rel, tol, "1", text))
-        slip = stick_slip(res, d)
-        conds.append(
-            _cond(
-                f"no_stick_slip{tag}",
-                slip.present is False,
-                slip.index,
-                STICK_SLIP_THRESHOLD,
-                "1",
-                "max windowed velocity / v* (quarter lattice period window); fails when "
-                f"noise-dominated (noise floor {slip.noise_floor:.3g} v*)",
-            )
-        )
     check = CheckResult(
         design=design.name, conditions=tuple(conds), margin=1.0, travel=design.motion.v_star * t_end * 1e-9
     )
-    return ValidationResult(check=check, runs=runner.log, corners=len(designs) - 1)
+    return ValidationResult(check=check, runs=runner.log, corners=len(box), samples=len(inside),
+                            t_end=float(t_end), prediction=pred, notes=tuple(notes), robust=robust)
+
