@@ -1,9 +1,14 @@
-"""``nanofb design DESIGN -o OUT.toml [--objective NAME] [--vary k_x,k_I] [--bounds NAME:MIN:MAX]``.
+"""``nanofb design DESIGN -o OUT.toml [--objective NAME] [--vary k_x,k_I] [--bounds NAME:MIN:MAX]``
+and ``nanofb design DESIGN --validate [-o OUT] [--scheduler S] [--json] [--seed S] [--no-progress]``.
 
-Chooses gains meeting every ``nanofb check`` condition the gains can change,
-with the largest margin or the best value of an objective, and writes the
-design file. Exit status: 0 every adjustable condition passes, 1 some cannot
-be met (conflicting or out of bounds), 2 unusable input.
+Without ``--validate``: chooses gains meeting every ``nanofb check`` condition the gains can change,
+with the largest margin or the best value of an objective, and writes the design file; a gain on an
+edge of its search box is reported with units, and ``Ts`` is written on a round value that ``T`` is a
+whole multiple of. Exit status: 0 every adjustable condition passes, 1 some cannot be met
+(conflicting or out of bounds), 2 unusable input.
+
+With ``--validate``: :func:`nanofb.design.design_validate` (docs/design.md). Exit 0 validated, 1 not
+(the best candidate is written marked NOT validated, with the limits), 2 unusable input.
 """
 
 from __future__ import annotations
@@ -12,8 +17,12 @@ import argparse
 import json
 import math
 import sys
+import time
+from dataclasses import replace
+from typing import Any
 
 from .._design_file import dump_design
+from .._params import Design
 from .._inputs import parse_bounds, parse_margin, parse_travel, resolve_design
 from ..analysis import OBJECTIVES, design_gains
 from . import UsageError, check_figure_output, check_output
@@ -34,7 +43,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("design", help="design file (TOML) or preset:NAME")
-    p.add_argument("-o", "--output", required=True, metavar="OUT.toml", help="design file to write")
+    p.add_argument("-o", "--output", default=None, metavar="OUT.toml",
+                   help="design file to write (required without --validate; with it default NAME-design.toml)")
+    p.add_argument("--validate", action="store_true",
+                   help="search k_x, k_I, Ts (>= spec Ts_min), the estimator and the feed-forward by the sampled "
+                   "analysis, then validate the best candidates in the nonlinear simulator against the [spec]")
+    p.add_argument("--scheduler", default=None, metavar="SPEC",
+                   help="with --validate: Dask scheduler for the ensembles (local, local:N, tcp://HOST:PORT)")
+    p.add_argument("--seed", type=int, default=0, help="with --validate: seed of the final validation (default 0)")
     p.add_argument("--objective", default="margin", choices=tuple(OBJECTIVES),
                    help="what to optimize (default margin)")
     p.add_argument("--vary", default="k_x,k_I", metavar="NAMES",
@@ -51,6 +67,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``nanofb design``; returns the exit status."""
+    if args.validate:
+        return _run_validate(args)
+    if args.output is None:
+        raise UsageError("--output: required (or give --validate)")
     check_output(args.output, "--output")
     check_figure_output(args.plot, "--plot")
     design = resolve_design(args.design)
@@ -59,10 +79,13 @@ def run(args: argparse.Namespace) -> int:
     bounds = dict(parse_bounds(text, "bounds") for text in args.bounds)
     result = design_gains(design, objective=args.objective, variables=variables, bounds=bounds,
                           margin=margin, travel=travel, progress=False if args.no_progress else None)
-    gains = ", ".join(f"{k} = {v:.6g}" for k, v in result.gains.items())
+    result = replace(result, design=consistent_Ts(result.design))
+    gains = ", ".join(f"{k} = {v:.6g} {_GAIN_UNITS.get(k, '')}".rstrip() for k, v in result.gains.items())
+    edges = _edges(result)
     what = OBJECTIVES[args.objective].description
     comment = (f"written by 'nanofb design' from {design.name!r}: objective {args.objective} "
-               f"({what}) = {result.objective_value:.6g}\n{gains}\n{result.message}")
+               f"({what}) = {result.objective_value:.6g}\n{gains}\n{result.message}"
+               + "".join(f"\nedge of the search box: {e}" for e in edges))
     try:
         dump_design(result.design, args.output, comment=comment)
     except OSError as exc:
@@ -78,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         out = result.to_dict()
         out["output"] = args.output
+        out["edges"] = edges
         sys.stdout.write(json.dumps(out, allow_nan=False) + "\n")
     else:
         print(f"gains: {gains}")
@@ -90,5 +114,68 @@ def run(args: argparse.Namespace) -> int:
             tail = f"  needs: {m.need.split(': ', 1)[1]}" if m.need else ""
             print(f"  {m.name:{width}s}  {state}  margin {marg:>7s} decades  {kind}{tail}")
         print(result.message)
+        for e in edges:
+            print(f"edge of the search box: {e}")
         print(f"design written to {args.output}")
     return 0 if result.success else 1
+
+
+_GAIN_UNITS = {"k_x": "N/m", "k_I": "N/(m*s)", "T": "s", "gamma_ft": "1/s"}
+
+
+def _edges(result: Any) -> list[str]:
+    """Gains that lie on an edge of their search box, with units."""
+    out = []
+    for k, v in result.gains.items():
+        lo, hi = result.bounds.get(k, (None, None))
+        unit = _GAIN_UNITS.get(k, "")
+        for edge, what in ((lo, "lower"), (hi, "upper")):
+            if edge is not None and math.isclose(v, edge, rel_tol=1e-6, abs_tol=1e-300):
+                out.append(f"{k} = {v:.6g} {unit} is the {what} bound of the search box "
+                           f"[{lo:.6g}, {hi:.6g}] {unit}: widen it with --bounds {k}:MIN:MAX")
+    return out
+
+
+def consistent_Ts(design: Design) -> Design:
+    """``Ts`` on a 1-2-5 decimal value at most the current one, ``T`` the nearest whole multiple of it.
+
+    Durations of whole milliseconds (or whatever decade ``Ts`` is in) are then multiples of ``Ts``
+    (no integer-multiple trap for ``nanofb validate --t-end``).
+    """
+    c = design.controller
+    Ts = c.sample_period
+    dec = 10.0 ** math.floor(math.log10(Ts))
+    step = max(m for m in (1.0, 2.0, 5.0) if m * dec <= Ts * (1 + 1e-12)) * dec
+    step = float(f"{step:.12g}")
+    n = max(1, round(c.T / step))
+    return replace(design, controller=replace(c, Ts=step, T=float(f"{n * step:.12g}")))
+
+
+def _run_validate(args: argparse.Namespace) -> int:
+    """``nanofb design --validate``."""
+    from ..design import design_validate  # the simulator (numba): kept out of `nanofb --help`
+    from ._validate import open_scheduler
+
+    design = resolve_design(args.design)
+    out = args.output or f"{design.name}-design.toml"
+    check_output(out, "--output")
+    if args.seed < 0:
+        raise UsageError(f"--seed: must be >= 0, got {args.seed}")
+    t0 = time.perf_counter()
+    with open_scheduler(args.scheduler) as scheduler:
+        res = design_validate(design, seed=args.seed, scheduler=scheduler,
+                              progress=not (args.no_progress or args.json))
+    wall = time.perf_counter() - t0
+    comment = res.header() + f"\n(design run: {wall:.0f} s wall time)"
+    try:
+        dump_design(res.design, out, comment=comment)
+    except OSError as exc:
+        raise UsageError(f"--output: cannot write {out!r} ({exc.strerror or exc})") from None
+    if args.json:
+        doc = json.loads(res.to_json())
+        doc.update(output=out, wall_s=wall)
+        sys.stdout.write(json.dumps(doc, allow_nan=False) + "\n")
+    else:
+        print(res.header())
+        print(f"design written to {out} ({wall:.0f} s)")
+    return 0 if res.validated else 1

@@ -9,7 +9,9 @@ threshold on every run (no confidence bound: it is a maximum over the window).
 The duration. The slowest closed-loop time constant ``tau = -Ts / ln(rho)`` comes from the sampled
 loop's spectral radius ``rho`` (:func:`nanofb.analysis.sampled_loop`, the design's estimator); the
 statistics use the second half of a run, so a run should last at least ``10 tau`` (the stationary
-window starts after ``5 tau``, when an initial error has decayed by ``e^-5``).
+window starts after ``5 tau``, when an initial error has decayed by ``e^-5``), and at least
+``4 a/v*``, so that the stationary window spans two lattice periods (the stick-slip criterion then
+sees every lattice phase twice).
 """
 
 from __future__ import annotations
@@ -93,7 +95,7 @@ def round_to_samples(t: float, Ts: float) -> float:
 
 
 def default_t_end(design: Design, tau: float) -> float:
-    """``10 tau`` (at least 2.5 stick-slip windows), at most :data:`MAX_DEFAULT_T_END`, a multiple of ``Ts``."""
-    w = stick_slip_window(design)
-    t = max(10.0 * tau if math.isfinite(tau) else MAX_DEFAULT_T_END, 2.5 * w)
-    return round_to_samples(min(t, max(MAX_DEFAULT_T_END, 2.5 * w)), design.controller.sample_period)
+    """``max(10 tau, 4 a/v*)``, at most :data:`MAX_DEFAULT_T_END`, rounded up to a multiple of ``Ts``."""
+    floor = 16.0 * stick_slip_window(design)  # 4 a/v*: two lattice periods in the stationary half
+    t = max(10.0 * tau if math.isfinite(tau) else MAX_DEFAULT_T_END, floor)
+    return round_to_samples(min(t, max(MAX_DEFAULT_T_END, floor)), design.controller.sample_period)

@@ -1,0 +1,22 @@
+"""Design search above ``validate`` and ``sweep``: the spec's limits and ``nanofb design --validate``.
+
+* :func:`spec_limits` (analysis only): for the best causal design of the search box, which spec
+  items the sampled/continuous linear analysis predicts to fail, and which plant property
+  (``D_xi``, ``D_eta``, the uncertainty box) or hardware limit (``Ts_min``, a gain bound) limits
+  each, with the value needed (:class:`LimitReport`).
+* :func:`design_validate`: the screen, then nonlinear simulations of the best candidates with
+  several seeds until one meets the spec with the stated confidence (:class:`DesignSearch`).
+
+See docs/design.md.
+"""
+
+from ._limits import Limit as Limit
+from ._limits import LimitReport as LimitReport
+from ._limits import spec_limits as spec_limits
+from ._screen import Candidate as Candidate
+from ._screen import Prediction as Prediction
+from ._screen import SearchBox as SearchBox
+from ._search import DesignSearch as DesignSearch
+from ._search import design_validate as design_validate
+
+__all__ = ["Candidate", "DesignSearch", "design_validate", "Limit", "LimitReport", "Prediction", "SearchBox", "spec_limits"]

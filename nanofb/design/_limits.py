@@ -1,0 +1,228 @@
+"""``spec_limits``: which plant property or hardware limit keeps a spec from being met, and by how much.
+
+Analysis only (no simulation). The screen (:mod:`._screen`) predicts each candidate's spec items;
+for the best candidate of the search box every failing item is traced to what limits it:
+
+* ``sigma_x`` and the velocity noise (``3 sigma_v < v*``: noise-driven stick-slip): noise. The
+  predicted variances are linear in ``D_xi`` and ``D_eta`` for a fixed controller, so the largest
+  ``D_eta`` that meets every noise item for some candidate (which also meets the lattice and hold
+  items) is solved in closed form and maximized over the candidates:
+  ``D_eta <= min_items (L^2 - D_xi p_xi) / p_eta``. When no positive ``D_eta`` suffices the thermal
+  noise ``D_xi`` limits (same solve with ``D_eta = 0``).
+* the lattice's stick-slip index (``>= threshold`` for every candidate): the ``k_x`` bound. The gain
+  ``k_x`` whose quasi-static orbit has an index below the threshold is found by a scan beyond the box.
+* the hold ratio (the held command's force error within a sample, ``< 0.1``): ``Ts_min``; the needed
+  ``Ts <= 0.1 F_f1 / ((2 pi F_f2/a + k_c) v*)`` in closed form (true plant).
+* a robust spec met on the nominal plant but not at a corner of the box: the uncertainty box; the
+  largest scale ``s`` of the box (all offsets times ``s``) that the best candidate survives, by bisection.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from .._params import Design, Spec, Uncertainty
+from ..validate import box_corners
+from ._screen import Candidate, Prediction, SearchBox, candidates, predict, search_box, slip_index
+
+__all__ = ["Limit", "LimitReport", "spec_limits", "screen"]
+
+#: Coarse grid of the limit analysis (the design search refines around its best).
+_COARSE_TS = (1.0, 10.0, 100.0)
+_COARSE_KX = (1.0, 10.0, 100.0, 1000.0, 1e4, 1e5)
+
+
+@dataclass(frozen=True)
+class Limit:
+    """One spec item predicted to fail, and what limits it (values in the units named beside them)."""
+
+    spec_key: str
+    predicted: float
+    allowed: float
+    unit: str
+    limited_by: str
+    needed: float
+    needed_unit: str
+    text: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready (non-finite numbers as ``None``)."""
+        def fin(v: float) -> float | None:
+            return v if math.isfinite(v) else None
+
+        return {"spec_key": self.spec_key, "predicted": fin(self.predicted), "allowed": fin(self.allowed),
+                "unit": self.unit, "limited_by": self.limited_by, "needed": fin(self.needed),
+                "needed_unit": self.needed_unit, "text": self.text}
+
+
+@dataclass(frozen=True)
+class LimitReport:
+    """Result of :func:`spec_limits`.
+
+    Attributes
+    ----------
+    feasible : bool
+        The best predicted candidate meets every spec item (and every corner for a robust spec).
+    limits : tuple of Limit
+    best : Candidate or None
+        The best candidate of the screen.
+    score : float
+        Its worst item ratio (``< 1`` meets the spec).
+    predictions : tuple of Prediction
+        The screen, best first.
+    box : SearchBox
+    """
+
+    feasible: bool
+    limits: tuple[Limit, ...]
+    best: Candidate | None
+    score: float
+    predictions: tuple[Prediction, ...] = field(repr=False, default=())
+    box: SearchBox | None = None
+
+    def lines(self) -> list[str]:
+        """One sentence per limit (with units); a single line when feasible."""
+        if self.feasible:
+            return [f"the analysis predicts the spec is met by {self.best.label()} (worst item ratio "
+                    f"{self.score:.3g})"] if self.best else []
+        return [lim.text for lim in self.limits]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary."""
+        return {"feasible": self.feasible, "score": self.score if math.isfinite(self.score) else None,
+                "best": None if self.best is None else self.best.label(),
+                "limits": [lim.to_dict() for lim in self.limits]}
+
+
+def screen(design: Design, spec: Spec, box: SearchBox, *, coarse: bool = True) -> list[Prediction]:
+    """Predictions of the (coarse) grid, best first (lowest score; ties: the larger ``Ts``)."""
+    if coarse:
+        Ts = tuple(t for t in (spec.Ts_min * f for f in _COARSE_TS) if t <= max(box.Ts))
+        grid = tuple(v for v in _COARSE_KX if box.k_x[0] <= v <= box.k_x[1]) + (box.k_x[1],)
+        cands = [c for c in candidates(design, replace(box, Ts=Ts)) if c.k_x in grid]
+    else:
+        cands = candidates(design, box)
+    preds = [predict(design, c) for c in cands]
+    return sorted(preds, key=lambda p: (p.score(spec, design), -p.candidate.Ts))
+
+
+def _needed_noise(preds: list[Prediction], spec: Spec, design: Design, key: str) -> float:
+    """Largest ``D_key`` (the other noise at the plant's, or 0 for ``D_xi``) meeting every noise item."""
+    L = spec.sigma_x_limit(design)
+    vmax = design.motion.v_star / 3.0
+    best = -math.inf
+    for p in preds:
+        r = p.ratios(spec, design)
+        if not p.stable or max(r.get("stick_slip", 0.0), r["hold"]) >= 1.0:
+            continue
+        if key == "D_eta":
+            allow = min((L**2 - p.D_xi * p.p_xi) / p.p_eta, (vmax**2 - p.D_xi * p.pv_xi) / p.pv_eta)
+        else:
+            allow = min(L**2 / p.p_xi, vmax**2 / p.pv_xi)
+        best = max(best, allow)
+    return best
+
+
+def _needed_kx(design: Design, spec: Spec) -> float:
+    """Smallest ``k_x`` [N/m] (feed-forward off) whose lattice orbit has an index below the threshold."""
+    kx = 1.0
+    while kx < 1e9:
+        index, ok = slip_index(design, False, kx)
+        if ok and index < spec.stick_slip_threshold:
+            return kx
+        kx *= 1.2
+    return math.inf
+
+
+def _scaled(design: Design, s: float) -> Design:
+    u = design.uncertainty
+    return replace(design, uncertainty=Uncertainty(**{k: s * getattr(u, k) for k in u.__dataclass_fields__}))
+
+
+def _corner_score(design: Design, cand: Candidate, spec: Spec) -> float:
+    return max((predict(d, cand).score(spec, d) for d in box_corners(design, max_corners=8)), default=0.0)
+
+
+def spec_limits(design: Design, spec: Spec | None = None) -> LimitReport:
+    """Predict whether the spec can be met in the search box, and what limits it when not.
+
+    Parameters
+    ----------
+    design : Design
+        The plant (and uncertainty box); its controller is replaced by the screen's candidates.
+    spec : Spec or None
+        Default the design's own (or the default :class:`~nanofb.Spec`).
+
+    Returns
+    -------
+    LimitReport
+        ``feasible``, and one :class:`Limit` per failing item with the value needed, computed.
+
+    Examples
+    --------
+    >>> from nanofb import PRESETS
+    >>> from nanofb.design import spec_limits
+    >>> r = spec_limits(PRESETS["weak-noise"])
+    >>> r.feasible, r.limits[0].limited_by
+    (False, 'D_eta')
+    """
+    spec = spec or design.spec_or_default
+    nominal = design.nominal()
+    box = search_box(design, spec)
+    preds = screen(nominal, spec, box)
+    best = preds[0]
+    score = best.score(spec, nominal)
+    limits: list[Limit] = []
+    tp = design.true_plant()
+    ratios = best.ratios(spec, nominal)
+    noise_fail = [k for k in ("sigma_x", "velocity_noise") if ratios.get(k, 0.0) >= 1.0]
+    if noise_fail:
+        need_eta = _needed_noise(preds, spec, nominal, "D_eta")
+        key, need, unit = ("D_eta", need_eta, "nN**2*s") if need_eta > 0 else \
+            ("D_xi", _needed_noise(preds, spec, nominal, "D_xi"), "nN**2*s")
+        have = getattr(design.plant, key)
+        for item in noise_fail:
+            if item == "sigma_x":
+                pred, allowed, sk, u = best.sigma_x(), spec.sigma_x_limit(design), "sigma_x_max", "nm"
+                what = f"sigma_x {pred:.3g} nm > sigma_x_max {allowed:.3g} nm"
+            else:
+                pred, allowed, sk, u = 3 * best.sigma_v(), design.motion.v_star, "stick_slip", "nm/s"
+                what = f"3 sigma_v = {pred:.3g} nm/s > v* = {allowed:.3g} nm/s (noise stops the tip: stick-slip)"
+            limits.append(Limit(sk, pred, allowed, u, key, need, unit,
+                                f"{what} for the best causal design ({best.candidate.label()}): limited by "
+                                f"{key} = {have:.3g} {unit}; needed {key} <= {need:.3g} {unit} "
+                                f"({have / need:.3g}x lower)" if need > 0 else
+                                f"{what}: limited by {key}; no positive value meets it in the search box"))
+    if ratios.get("stick_slip", 0.0) >= 1.0 and best.stable:
+        need = _needed_kx(nominal, spec)
+        limits.append(Limit("stick_slip_threshold", best.slip_index, spec.stick_slip_threshold, "1", "k_x_max",
+                            need, "N/m", f"lattice stick-slip index {best.slip_index:.3g} >= "
+                            f"{spec.stick_slip_threshold:g} at k_x <= {box.k_x[1]:.4g} N/m: limited by the k_x "
+                            f"bound; needed k_x >= {need:.4g} N/m (feed-forward off, Prandtl-Tomlinson)"))
+    if ratios.get("hold", 0.0) >= 1.0:
+        need = 0.1 * tp.F_f1 / ((2 * math.pi * tp.F_f2 / tp.a + tp.k_c) * design.motion.v_star)
+        limits.append(Limit("stick_slip", best.hold_ratio, 0.1, "1", "Ts_min", need, "s",
+                            f"the held command misses {best.hold_ratio:.3g} of the friction's linear range per "
+                            f"sample at Ts >= Ts_min = {spec.Ts_min:.3g} s: limited by Ts_min; needed Ts <= "
+                            f"{need:.3g} s"))
+    if "stable" in ratios:
+        limits.append(Limit("stick_slip", math.inf, 1.0, "1", "Ts_min", math.nan, "s",
+                            "no candidate of the search box has a stable sampled loop with a lattice orbit"))
+    feasible = not limits
+    if feasible and spec.is_robust(design):
+        worst = _corner_score(design, best.candidate, spec)
+        if worst >= 1.0:
+            lo, hi = 0.0, 1.0
+            for _ in range(8):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if _corner_score(_scaled(design, mid), best.candidate, spec) < 1.0 else (lo, mid)
+            feasible = False
+            limits.append(Limit("robust", worst, 1.0, "1", "uncertainty", lo, "1",
+                                f"the best nominal design ({best.candidate.label()}) fails at a corner of the "
+                                f"uncertainty box (worst item ratio {worst:.3g}): limited by the uncertainty "
+                                f"box; needed: the box scaled by <= {lo:.3g}"))
+            score = max(score, worst)
+    return LimitReport(feasible=feasible, limits=tuple(limits), best=best.candidate, score=score,
+                       predictions=tuple(preds), box=box)

@@ -1,0 +1,214 @@
+"""The analysis screen of a design search: candidates, their predicted spec metrics, the search box.
+
+Each candidate (estimator, feed-forward, ``Ts``, ``k_x``, ``k_I``) is analysed without simulation:
+
+* the linearized sampled loop (:func:`nanofb.analysis.sampled_loop`, frozen lattice phases): the
+  spectral radius ``rho`` (stable when ``< 1``) and the stationary covariance by ``dlyap``;
+* the covariance is linear in the noise strengths for a fixed controller, so it is computed twice,
+  once per noise source (the Kalman gain stays designed for the plant's own ``D_xi``, ``D_eta``):
+  ``sigma_x^2 = D_xi p_xi + D_eta p_eta`` (and the same for ``sigma_v``). The noise a spec item
+  needs is then solved for in closed form (:mod:`._limits`);
+* the quasi-static lattice orbit (:func:`nanofb.analysis.lattice_orbit`): the predicted stick-slip
+  index ``max_theta [1 + (e(theta + pi/2) - e(theta)) / (a/4)]``, the windowed velocity of the
+  validation's criterion over a quarter lattice period, and whether the orbit exists
+  (Prandtl-Tomlinson);
+* two validity ratios of the linearization, which must stay below 1 for the simulated loop to
+  follow it: ``3 sigma_v / v*`` (the velocity noise keeps the tip moving forward: the friction law
+  is linear about ``v*``; at ``sigma_v ~ v*/3`` noise stops the tip: noise-driven stick-slip) and
+  ``hold_ratio / 0.1`` (the held command's force error within one sample, ``sampled_lattice_feedforward``).
+
+The score of a candidate is its worst ratio over the spec items (``sigma_x / sigma_x_max``,
+``index / threshold``, the validity ratios); ``inf`` when unstable or without an orbit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from .._params import Design, DesignError, Spec
+from ..analysis import lattice_orbit, sampled_loop
+
+__all__ = ["SearchBox", "Candidate", "Prediction", "predict", "candidates", "search_box", "SCREEN_ESTIMATORS"]
+
+#: Estimators the screen varies (``paper``: its window filter of ``T/Ts`` taps is analysed at the
+#: design's own gains only, being 100x costlier per candidate; it cannot beat the causal ones, docs/design.md).
+SCREEN_ESTIMATORS = ("direct", "kalman")
+#: Default search box where the spec sets no bound.
+DEFAULT_BOX = {"k_x": (1.0, 1e4), "k_I": (0.0, 1e7)}
+#: Largest sample period searched [s].
+TS_MAX = 1e-3
+#: Slow-pole rates ``k_I / (k_c + k_x)`` [1/s] searched.
+INTEGRAL_RATES = (10.0, 100.0)
+_PHASES = 4  # frozen phases 0, pi/2, pi, 3pi/2: pi is the lattice's softest (the final word is the simulation's)
+_ORBIT_PHASES = 64
+
+
+@dataclass(frozen=True)
+class SearchBox:
+    """The region searched: gains within ``[lo, hi]`` (internal units), sample periods, estimators."""
+
+    k_x: tuple[float, float]
+    k_I: tuple[float, float]
+    Ts: tuple[float, ...]
+    estimators: tuple[str, ...] = SCREEN_ESTIMATORS
+    feedforward: tuple[bool, ...] = (True, False)
+
+    def edges(self, cand: Candidate) -> list[str]:
+        """The box edges ``cand`` lies on, with units (e.g. ``"k_x = 10000 N/m (upper bound)"``)."""
+        out = []
+        for name, unit in (("k_x", "N/m"), ("k_I", "N/(m*s)")):
+            lo, hi = getattr(self, name)
+            v = getattr(cand, name)
+            if math.isclose(v, hi, rel_tol=1e-9):
+                out.append(f"{name} = {v:.4g} {unit} (upper bound of the search box)")
+            elif lo > 0 and math.isclose(v, lo, rel_tol=1e-9):
+                out.append(f"{name} = {v:.4g} {unit} (lower bound of the search box)")
+        if math.isclose(cand.Ts, min(self.Ts), rel_tol=1e-9):
+            out.append(f"Ts = {cand.Ts:.4g} s (Ts_min, the fastest sample period allowed)")
+        return out
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One controller of the search (gains in internal units: nN/nm = N/m, nN/(nm s))."""
+
+    estimator: str
+    feedforward: bool
+    Ts: float
+    k_x: float
+    k_I: float
+
+    def apply(self, design: Design) -> Design:
+        """``design`` with this controller (``T`` kept a multiple of ``Ts``; estimator options reset)."""
+        c = design.controller
+        n = max(1, round(c.T / self.Ts))
+        ctrl = replace(c, k_x=self.k_x, k_I=self.k_I, Ts=self.Ts, T=n * self.Ts, estimator=self.estimator,
+                       feedforward=self.feedforward, lowpass_tau=None, kalman_design_phase=None,
+                       kalman_disturbance=None)
+        return replace(design, controller=ctrl)
+
+    def label(self) -> str:
+        """``kalman, ff off, Ts = 1e-05 s, k_x = 1000 N/m, k_I = 1e+05 N/(m*s)``."""
+        return (f"{self.estimator}, feed-forward {'on' if self.feedforward else 'off'}, Ts = {self.Ts:.4g} s, "
+                f"k_x = {self.k_x:.4g} N/m, k_I = {self.k_I:.4g} N/(m*s)")
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """Predicted spec metrics of one candidate on one plant (see the module docstring)."""
+
+    candidate: Candidate
+    rho: float
+    p_xi: float
+    p_eta: float
+    pv_xi: float
+    pv_eta: float
+    D_xi: float
+    D_eta: float
+    slip_index: float
+    orbit_ok: bool
+    hold_ratio: float
+    v_star: float
+
+    @property
+    def stable(self) -> bool:
+        """Spectral radius below 1 and a lattice orbit."""
+        return bool(self.rho < 1.0 and self.orbit_ok)
+
+    def sigma_x(self, D_xi: float | None = None, D_eta: float | None = None) -> float:
+        """Predicted ``sigma_x`` [nm] at these noise strengths (default the plant's)."""
+        D_xi = self.D_xi if D_xi is None else D_xi
+        D_eta = self.D_eta if D_eta is None else D_eta
+        return math.sqrt(max(D_xi * self.p_xi + D_eta * self.p_eta, 0.0)) if self.rho < 1 else math.inf
+
+    def sigma_v(self, D_xi: float | None = None, D_eta: float | None = None) -> float:
+        """Predicted sample-instant ``sigma_v`` [nm/s]."""
+        D_xi = self.D_xi if D_xi is None else D_xi
+        D_eta = self.D_eta if D_eta is None else D_eta
+        return math.sqrt(max(D_xi * self.pv_xi + D_eta * self.pv_eta, 0.0)) if self.rho < 1 else math.inf
+
+    def ratios(self, spec: Spec, design: Design, **noise: float) -> dict[str, float]:
+        """Each predicted item over its limit (``< 1`` meets it); ``inf`` when unstable."""
+        if not self.stable:
+            return {"stable": math.inf}
+        out = {"sigma_x": self.sigma_x(**noise) / spec.sigma_x_limit(design),
+               "velocity_noise": 3.0 * self.sigma_v(**noise) / self.v_star,
+               "hold": self.hold_ratio / 0.1}
+        if spec.stick_slip == "forbid":
+            out["stick_slip"] = self.slip_index / spec.stick_slip_threshold
+        return out
+
+    def score(self, spec: Spec, design: Design, **noise: float) -> float:
+        """The worst ratio of :meth:`ratios`."""
+        return max(self.ratios(spec, design, **noise).values())
+
+
+def slip_index(design: Design, feedforward: bool, k_x: float) -> tuple[float, bool]:
+    """Predicted stick-slip index of the quasi-static lattice orbit, and whether the orbit exists."""
+    th = 2.0 * math.pi * np.arange(_ORBIT_PHASES) / _ORBIT_PHASES
+    e, _, ok = lattice_orbit(design, feedforward, th, k_x=k_x)
+    a = design.true_plant().a
+    shifted = np.roll(e, -_ORBIT_PHASES // 4)
+    return float(np.max(1.0 + (shifted - e) / (a / 4.0))), bool(np.all(ok))
+
+
+def predict(design: Design, cand: Candidate) -> Prediction:
+    """The predicted metrics of ``cand`` on ``design``'s true plant (nominal controller)."""
+    d = cand.apply(design)
+    p = design.plant
+    params: dict[str, Any] = {}
+    if cand.estimator == "kalman":
+        params = {"D_xi": p.D_xi, "D_eta": p.D_eta if p.D_eta > 0 else 1e-30}
+    rho, hold, px, pvx = _unit_cov(d, cand, params, xi=True)
+    pe = pve = math.inf
+    if rho < 1.0:
+        _, _, pe, pve = _unit_cov(d, cand, params, xi=False)
+    index, ok = slip_index(d, cand.feedforward, cand.k_x)
+    return Prediction(candidate=cand, rho=rho, p_xi=px, p_eta=pe, pv_xi=pvx, pv_eta=pve, D_xi=p.D_xi,
+                      D_eta=p.D_eta, slip_index=index, orbit_ok=ok, hold_ratio=hold,
+                      v_star=design.motion.v_star)
+
+
+def _unit_cov(d: Design, cand: Candidate, params: dict[str, Any], *, xi: bool) -> tuple[float, float, float, float]:
+    """``(rho, hold_ratio, Var x, Var v)``, the variances per unit strength of one noise source."""
+    p = d.plant
+    unit = {"D_xi": 1.0, "D_eta": 0.0} if xi else {"D_xi": 0.0, "D_eta": 1.0}
+    r = sampled_loop(replace(d, plant=replace(p, **unit)), estimator=cand.estimator,
+                     feedforward=cand.feedforward, n_phases=_PHASES, periodic=False, covariance=True, **params)
+    if r.sigma_x is None or r.sigma_v is None:
+        return r.spectral_radius, r.hold_ratio, math.inf, math.inf
+    return r.spectral_radius, r.hold_ratio, r.sigma_x**2, r.sigma_v**2
+
+
+def search_box(design: Design, spec: Spec) -> SearchBox:
+    """The box searched: the spec's bounds, else :data:`DEFAULT_BOX`; ``Ts`` from ``Ts_min`` to 1 ms."""
+    def bound(name: str) -> tuple[float, float]:
+        lo, hi = spec.bounds(name)
+        dlo, dhi = DEFAULT_BOX[name]
+        return (dlo if lo is None else lo, dhi if hi is None else hi)
+
+    kx, ki = bound("k_x"), bound("k_I")
+    if kx[0] > kx[1] or ki[0] > ki[1]:
+        raise DesignError("spec", "the gain bounds leave an empty search box")
+    Ts = tuple(t for t in spec.Ts_min * np.array([1, 3, 10, 30, 100, 300, 1000]) if t <= max(TS_MAX, spec.Ts_min))
+    return SearchBox(k_x=kx, k_I=ki, Ts=tuple(float(t) for t in Ts))
+
+
+def candidates(design: Design, box: SearchBox) -> list[Candidate]:
+    """The grid: ``k_x`` on a 1-3-10 log grid in the box (and its ends), ``k_I`` at the slow-pole rates."""
+    lo, hi = box.k_x
+    grid = [v for v in (1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 1e4, 3e4, 1e5) if lo <= v <= hi]
+    kxs = sorted({max(lo, 1e-3), hi, *grid})
+    out = []
+    for est in box.estimators:
+        for ff in box.feedforward:
+            for Ts in box.Ts:
+                for kx in kxs:
+                    for rate in INTEGRAL_RATES:
+                        kI = min(max(rate * (design.plant.k_c + kx), box.k_I[0]), box.k_I[1])
+                        out.append(Candidate(est, ff, Ts, kx, kI))
+    return list(dict.fromkeys(out))

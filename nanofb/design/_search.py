@@ -1,0 +1,197 @@
+"""``design_validate``: screen by analysis, simulate the best candidates, stop on the confidence rule.
+
+1. Screen (:func:`._limits.spec_limits`): the coarse grid of :mod:`._screen` on the nominal plant.
+2. Refine: around the best candidates, ``k_x`` x {1/2, 2}, ``Ts`` x {1/2, 2} (``>= Ts_min``), the
+   slow-pole rate x {1/3, 3}. Candidates meeting every predicted item are ranked by the spectral
+   radius (the fewest samples to settle: the cheapest validation, ``t_end = 10 tau``); the others follow
+   by score.
+3. Simulate: each of the best :data:`N_SIMULATED` candidates is validated (``validate_design``: its
+   estimator, the spec's items with 95 % upper confidence bounds, stick-slip on every run, the box's
+   corners and samples when robust) with :data:`SEEDS` independent seeds of ``n_paths`` paths, then
+   once with the final settings (``seed``, 20 paths, the default duration): exactly the run that
+   ``nanofb validate OUT --seed SEED`` repeats. The first candidate that passes them all is the design.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from .._params import Design, Spec
+from ..validate import ValidationResult, validate_design
+from ._limits import Limit, LimitReport, spec_limits
+from ._screen import Candidate, Prediction, SearchBox, predict
+
+__all__ = ["DesignSearch", "design_validate", "N_SIMULATED", "SEEDS"]
+
+#: Candidates simulated at most.
+N_SIMULATED = 3
+#: Extra seeds of the screening validations (paths each: :data:`SCREEN_PATHS`).
+SEEDS = 2
+SCREEN_PATHS = 8
+FINAL_PATHS = 20
+
+
+@dataclass(frozen=True)
+class DesignSearch:
+    """Result of :func:`design_validate`.
+
+    Attributes
+    ----------
+    validated : bool
+    design : Design
+        The best candidate (validated or not), with the spec.
+    validation : ValidationResult
+        Its final validation (the run ``nanofb validate`` repeats).
+    limits : LimitReport
+    edges : tuple of str
+        Search-box edges the design lies on, with units.
+    tried : tuple of dict
+        Each simulated candidate and its outcome.
+    """
+
+    validated: bool
+    design: Design
+    validation: ValidationResult
+    limits: LimitReport
+    edges: tuple[str, ...] = ()
+    tried: tuple[dict[str, Any], ...] = field(default_factory=tuple)
+
+    def header(self) -> str:
+        """The comment written at the top of the design file: verdict, controller, validation table, limits."""
+        c = self.design.controller
+        lines = [f"nanofb design --validate: {'VALIDATED' if self.validated else 'NOT validated'}",
+                 f"estimator {c.estimator}, feed-forward {'on' if c.feedforward else 'off'}, "
+                 f"k_x = {c.k_x:.6g} N/m, k_I = {c.k_I:.6g} N/(m*s), Ts = {c.sample_period:.6g} s",
+                 self.validation.summary_line(), ""]
+        lines += self.validation.check.table().splitlines()
+        lines += [f"edge of the search box: {e}" for e in self.edges]
+        if not self.validated:
+            lines += [f"limit: {t}" for t in self.limits.lines()] or ["limit: none identified by the analysis"]
+        return "\n".join(lines)
+
+    def to_json(self) -> str:
+        """One JSON object: verdict, design values (SI), validation, limits, edges, candidates tried."""
+        c = self.design.controller
+        doc = {"validated": self.validated, "design": self.design.name,
+               "controller": {"estimator": c.estimator, "feedforward": c.feedforward, "k_x_N_per_m": c.k_x,
+                              "k_I_N_per_m_s": c.k_I, "Ts_s": c.sample_period, "T_s": c.T},
+               "validation": self.validation.to_dict(), "limits": self.limits.to_dict(),
+               "edges": list(self.edges), "tried": list(self.tried)}
+        return json.dumps(doc, allow_nan=False, default=lambda v: None if isinstance(v, float) else str(v))
+
+
+def _refine(design: Design, spec: Spec, box: SearchBox, preds: list[Prediction]) -> list[Prediction]:
+    """Neighbours of the best few candidates, predicted; all predictions ranked (see the module docstring)."""
+    seen = {p.candidate for p in preds}
+    extra = []
+    for p in preds[:3]:
+        c = p.candidate
+        rate = c.k_I / (design.plant.k_c + c.k_x)
+        for kx in (c.k_x / 2, c.k_x, c.k_x * 2):
+            for Ts in (c.Ts / 2, c.Ts, c.Ts * 2):
+                for r in (rate / 3, rate, rate * 3):
+                    if not (box.k_x[0] <= kx <= box.k_x[1] and spec.Ts_min <= Ts * (1 + 1e-12)):
+                        continue
+                    kI = min(max(r * (design.plant.k_c + kx), box.k_I[0]), box.k_I[1])
+                    cand = Candidate(c.estimator, c.feedforward, max(Ts, spec.Ts_min), kx, kI)
+                    if cand not in seen:
+                        seen.add(cand)
+                        extra.append(predict(design, cand))
+    allp = list(preds) + extra
+    return sorted(allp, key=lambda p: _rank(p, spec, design))
+
+
+def _rank(p: Prediction, spec: Spec, design: Design) -> tuple[int, float]:
+    s = p.score(spec, design)
+    return (0, p.rho) if s < 0.9 else (1, s)
+
+
+def _say(progress: bool) -> Callable[[str], None]:
+    def echo(text: str) -> None:
+        if progress:
+            print(f"design: {text}", file=sys.stderr, flush=True)
+    return echo
+
+
+def design_validate(design: Design, *, spec: Spec | None = None, seed: int = 0, scheduler: Any = None,
+                    progress: bool = True) -> DesignSearch:
+    """Search the spec's box for a controller that the nonlinear simulator validates.
+
+    Parameters
+    ----------
+    design : Design
+        The plant, motion, uncertainty and initial state; its controller is the starting point.
+    spec : Spec or None
+        Default the design's own spec (or the default :class:`~nanofb.Spec`).
+    seed : int
+        Seed of the final validation (the screening validations use ``seed + 1, ...``).
+    scheduler : optional
+        A Dask scheduler (client) for the ensembles; default local threads.
+    progress : bool
+        Print one line per stage to stderr.
+
+    Returns
+    -------
+    DesignSearch
+        ``validated`` with the design, its validation, the analysis' limits and the box edges hit.
+    """
+    spec = spec or design.spec_or_default
+    say = _say(progress)
+    say("screening the search box by the sampled-loop analysis ...")
+    limits = spec_limits(design, spec)
+    preds = _refine(design.nominal(), spec, limits.box, list(limits.predictions))
+    say(f"{len(preds)} candidates analysed; predicted best: {preds[0].candidate.label()} "
+        f"(worst item ratio {preds[0].score(spec, design.nominal()):.3g})")
+    tried: list[dict[str, Any]] = []
+    chosen: tuple[Design, ValidationResult] | None = None
+    first: tuple[Design, ValidationResult] | None = None
+    for i, p in enumerate(preds[:N_SIMULATED]):
+        cand_design = replace(p.candidate.apply(design), spec=spec, name=design.name)
+        ok = True
+        for k in range(SEEDS):
+            say(f"candidate {i + 1}/{N_SIMULATED}: {p.candidate.label()}: seed {seed + 1 + k} ...")
+            v = validate_design(cand_design, n_paths=SCREEN_PATHS, seed=seed + 1 + k, progress=False,
+                                scheduler=scheduler)
+            tried.append({"candidate": p.candidate.label(), "seed": seed + 1 + k, "paths": SCREEN_PATHS,
+                          "passed": v.all_passed, "failed": [c.name for c in v.check.failed]})
+            if first is None:
+                first = (cand_design, v)
+            if not v.all_passed:
+                ok = False
+                break
+        if not ok:
+            continue
+        say(f"candidate {i + 1}: final validation, seed {seed}, {FINAL_PATHS} paths ...")
+        v = validate_design(cand_design, n_paths=FINAL_PATHS, seed=seed, progress=False, scheduler=scheduler)
+        tried.append({"candidate": p.candidate.label(), "seed": seed, "paths": FINAL_PATHS,
+                      "passed": v.all_passed, "failed": [c.name for c in v.check.failed]})
+        first = (cand_design, v) if first is None else first
+        if v.all_passed:
+            chosen = (cand_design, v)
+            break
+    validated = chosen is not None
+    best_design, val = chosen if chosen is not None else first
+    best_cand = next(p.candidate for p in preds if p.candidate.apply(design).controller == replace(
+        best_design.controller))
+    edges = tuple(limits.box.edges(best_cand))
+    if not validated and not limits.limits:
+        limits = replace(limits, limits=(_sim_limit(val),))
+    say(("VALIDATED: " if validated else "NOT validated: ") + best_cand.label())
+    return DesignSearch(validated=validated, design=best_design, validation=val, limits=limits, edges=edges,
+                        tried=tuple(tried))
+
+
+def _sim_limit(val: ValidationResult) -> Limit:
+    """The failing simulated items when the analysis predicted none (the linearization is then too optimistic)."""
+    failed = val.check.failed
+    names = ", ".join(f"{c.name} {c.shown[0]:.3g} vs {c.shown[1]:.3g} {c.shown[2]}" for c in failed)
+    c = failed[0] if failed else None
+    return Limit(c.name if c else "none", c.lhs if c else math.nan, c.rhs if c else math.nan,
+                 c.unit if c else "1", "nonlinearity", math.nan, "1",
+                 f"the analysis predicts the spec is met but the simulation fails {names}: the loop leaves the "
+                 "range of its linearization (no plant value computed)")
