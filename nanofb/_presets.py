@@ -11,6 +11,12 @@ Where the paper is silent nanofb chooses, and says so here:
   ``nN s**-1/2``, a unit typo: ``D_xi`` has units of force**2 x time).
 * initial state x(0) = 0, v(0) = v*, xhat(0) = x(0).
 * ``Dv_1`` and ``Dphi`` are not given: 0.
+* ``weak-noise-quiet`` (not from the paper) is ``weak-noise`` with only ``D_eta`` lowered to
+  1e-12 nN**2 s (1 fN/sqrt(Hz)): the thermal force noise of the cantilever itself,
+  ``2 k_B T m omega_0 / Q`` with the preset's ``k_c = 1 N/m``, ``m = 5e-11 kg``
+  (``omega_0 = 1.41e5 rad/s``), ``T = 300 K`` and ``Q = 6e4`` (a cantilever in ultra-high
+  vacuum), is 0.98e-12 nN**2 s: the floor of a force measurement whose detector adds less. At
+  the presets' D_eta = 1e-4 no causal estimator meets the default spec (``nanofb.design.spec_limits``).
 * The controller sample period ``Ts`` is not given (the analysis is in continuous
   time): ``T/100`` = 1 ms, except ``weak-noise-fast`` (``T/2000``).
 * The open-loop sets carry the feedback gains of ``System parameters2`` so that
@@ -68,6 +74,13 @@ PRESETS["weak-noise-fast"] = replace(
     name="weak-noise-fast",
 )
 
+# ... and with the force measurement at the cantilever's own thermal noise floor (see above).
+PRESETS["weak-noise-quiet"] = replace(
+    PRESETS["weak-noise"],
+    plant=replace(PRESETS["weak-noise"].plant, D_eta=1e-12),
+    name="weak-noise-quiet",
+)
+
 
 def preset(name: str) -> Design:
     """Return a preset design by name (see :data:`PRESETS`); the one lookup of a preset name.
@@ -92,6 +105,9 @@ PRESET_NOTES: dict[str, str] = {
                   "hold by the default margin 10",
     "weak-noise-fast": "weak-noise sampled at Ts = T/2000, so that sampled_lattice_feedforward "
                        "holds too: the regime of the paper's continuous-time linear analysis",
+    "weak-noise-quiet": "weak-noise with only D_eta lowered to 1e-12 nN**2*s (1 fN/sqrt(Hz)), the thermal "
+                        "force noise 2 k_B T m omega_0/Q of this cantilever (1 N/m, 5e-11 kg) at 300 K and "
+                        "Q = 6e4 in ultra-high vacuum: the floor of a lateral-force measurement",
 }
 
 #: The unit each key is written in by :func:`example_toml` (the README's design-file units). Each

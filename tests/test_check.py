@@ -198,7 +198,9 @@ def test_cli_table_junit_and_exit_codes(capsys, tmp_path):
     assert "FAIL" in out and "Upper bound of kI" in out
     suite = ET.parse(junit).getroot()
     cases = suite.findall("testcase")
-    assert len(cases) == len(CONDITIONS) == int(suite.get("tests"))
+    # the CLI adds the sampled-data conditions (hot tip here: both) to those of check_design
+    assert [c.get("name") for c in cases][-2:] == ["sampled_loop_stable", "settled_loop_map_stable"]
+    assert len(cases) == len(CONDITIONS) + 2 == int(suite.get("tests"))
     assert int(suite.get("failures")) == sum(1 for c in cases if c.find("failure") is not None) > 0
     # unusable input: exit 2, one line on stderr, no traceback
     for argv in (["check", str(tmp_path / "missing.toml")], ["check", "preset:nope"],

@@ -10,7 +10,8 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 GOOD = (EXAMPLES / "paper-feedback.toml").read_text()
 
 
-@pytest.mark.parametrize("path", sorted(EXAMPLES.glob("*.toml")), ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", sorted(p for p in EXAMPLES.glob("*.toml") if not p.stem.endswith("-design")),
+                         ids=lambda p: p.stem)
 def test_examples_match_presets(path):
     d = load_design(path)
     p = PRESETS[d.name]
@@ -18,6 +19,15 @@ def test_examples_match_presets(path):
     assert a.keys() == b.keys()
     for k in a:
         assert a[k] == pytest.approx(b[k], rel=1e-12, abs=0), k
+
+
+@pytest.mark.parametrize("path", sorted(EXAMPLES.glob("*-design.toml")), ids=lambda p: p.stem)
+def test_designed_examples_keep_the_presets_plant(path):
+    """``nanofb design --validate`` output: the preset's plant, motion and initial state, its own controller."""
+    d = load_design(path)
+    p = PRESETS[d.name]
+    assert (d.plant, d.motion, d.initial, d.uncertainty) == (p.plant, p.motion, p.initial, p.uncertainty)
+    assert d.controller.estimator in ("direct", "kalman") and d.spec is not None
 
 
 @pytest.mark.parametrize("name", sorted(PRESETS))

@@ -9,7 +9,14 @@ from .._params import Design
 from ._conditions import condition_names, evaluate_condition
 from ._result import CheckResult
 
-__all__ = ["check_design", "assert_design_ok", "DEFAULT_DURATION", "default_travel"]
+__all__ = ["check_design", "assert_design_ok", "DEFAULT_DURATION", "default_travel", "WINDOW_CONDITIONS"]
+
+#: Conditions on the paper's window filter (its filtering, algebraic loop, DC gain, lattice
+#: tracking and window noise): evaluated only for ``controller.estimator = "paper"``. The causal
+#: ``direct`` and ``kalman`` estimators are judged by the sampled analysis instead
+#: (``nanofb check`` adds ``sampled_loop_stable``, :func:`nanofb.analysis.check_sampled`).
+WINDOW_CONDITIONS = frozenset({"filtering", "estimator_loop_well_posed", "filter_dc_gain",
+                               "filter_lattice_tracking", "measurement_noise"})
 
 #: Duration [s] whose travel ``v_star * DEFAULT_DURATION`` the travel-dependent
 #: conditions use unless told otherwise (the paper's runs are this long at most).
@@ -28,7 +35,8 @@ def check_design(design: Design, *, margin: float = 10.0, travel: float | None =
     ----------
     design : Design
         The design; the uncertainty conditions are evaluated only if it has an
-        uncertainty section.
+        uncertainty section, the window-filter ones (:data:`WINDOW_CONDITIONS`) only
+        for the ``paper`` estimator.
     margin : float, optional
         How many times smaller the left side of a ``"<<"`` condition must be
         (>= 1, default 10).
@@ -59,6 +67,8 @@ def check_design(design: Design, *, margin: float = 10.0, travel: float | None =
     travel = default_travel(design) if travel is None else parse_travel(travel)
     values = design.values()
     names = condition_names(uncertain=design.uncertainty is not None)
+    if design.controller.estimator != "paper":
+        names = tuple(n for n in names if n not in WINDOW_CONDITIONS)
     conditions = tuple(
         evaluate_condition(n, values, margin=margin, travel=float(travel)) for n in names
     )

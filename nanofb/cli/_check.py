@@ -9,7 +9,7 @@ import argparse
 import sys
 
 from .._inputs import resolve_design
-from ..check import check_design
+from ..analysis import check_sampled
 from . import check_output, write_output
 
 __all__ = ["register", "run"]
@@ -22,7 +22,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="check a design against every condition of the paper and nanofb's own",
         description=(
             "Evaluate every inequality a design must meet (the paper's and nanofb's, see "
-            "docs/conditions.md) and print a table. Exit 0 if all pass, 1 if any fails, "
+            "docs/conditions.md; the window-filter ones for the paper estimator only), and the stability "
+            "of the sampled loop as the design's controller runs it (sampled_loop_stable), and print a "
+            "table. Exit 0 if all pass, 1 if any fails, "
             "2 for unusable input."
         ),
     )
@@ -40,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``nanofb check``; returns the exit status."""
     check_output(args.junit, "--junit")
     design = resolve_design(args.design)
-    result = check_design(design, margin=args.margin, travel=args.travel)
+    result = check_sampled(design, margin=args.margin, travel=args.travel)
     if args.junit:
         write_output(args.junit, result.to_junit_xml(), "--junit")
     if args.json:

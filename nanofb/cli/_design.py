@@ -26,6 +26,7 @@ from .._params import Design
 from .._inputs import parse_bounds, parse_margin, parse_travel, resolve_design
 from ..analysis import OBJECTIVES, design_gains
 from . import UsageError, check_figure_output, check_output
+from ._validate import open_scheduler
 
 __all__ = ["register", "run"]
 
@@ -154,7 +155,6 @@ def consistent_Ts(design: Design) -> Design:
 def _run_validate(args: argparse.Namespace) -> int:
     """``nanofb design --validate``."""
     from ..design import design_validate  # the simulator (numba): kept out of `nanofb --help`
-    from ._validate import open_scheduler
 
     design = resolve_design(args.design)
     out = args.output or f"{design.name}-design.toml"

@@ -1,0 +1,69 @@
+"""The sampled-data conditions of ``nanofb check``: ``sampled_loop_stable`` and ``settled_loop_map_stable``.
+
+They need the sampled analysis, which sits above ``nanofb.check``; :func:`check_sampled` is
+``check_design`` plus these (docs/conditions.md):
+
+``sampled_loop_stable``
+    the spectral radius of the linearized sampled loop as the design's controller runs it
+    (its estimator, feed-forward switch and ``Ts``; :func:`sampled_loop`, 8 frozen lattice phases)
+    below 1.
+``settled_loop_map_stable`` (only where ``weak_noise_velocity`` fails: a hot tip)
+    the spectral radius of the settled-tip map (:func:`settled_loop_map`: the tip settles within a
+    sample, the loop grows by about ``k_x/k_c`` per sample) below 1.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .._params import Design
+from ..check import CheckResult, Condition, check_design
+from ._sampled import settled_loop_map
+from ._sampled_loop import sampled_loop
+
+__all__ = ["sampled_conditions", "check_sampled"]
+
+_DOC = "nanofb: docs/conditions.md#"
+
+
+def _cond(name: str, rho: float, desc: str, anchor: str) -> Condition:
+    return Condition(name=name, passed=bool(rho < 1.0), lhs=float(rho), rhs=1.0, unit="1",
+                     ratio=float(rho), source=_DOC + anchor, relation="<", gain_dependent=True,
+                     description=desc)
+
+
+def sampled_conditions(design: Design, *, weak_noise_velocity: bool = True) -> tuple[Condition, ...]:
+    """The conditions of the module docstring for ``design`` (nominal controller, true plant).
+
+    Parameters
+    ----------
+    design : Design
+    weak_noise_velocity : bool
+        Whether ``nanofb check``'s ``weak_noise_velocity`` passed (when not, the settled-tip map is added).
+    """
+    c = design.controller
+    r = sampled_loop(design, estimator=c.estimator, feedforward=c.feedforward, n_phases=8, periodic=False,
+                     covariance=False, **c.estimator_params())
+    rho = r.spectral_radius
+    tau = -r.Ts / math.log(rho) if 0 < rho < 1 else math.inf
+    out = [_cond("sampled_loop_stable", rho,
+                 f"spectral radius {rho:.9g} of the sampled loop ({r.estimator}, feed-forward "
+                 f"{'on' if c.feedforward else 'off'}, Ts = {r.Ts:.4g} s) over 8 lattice phases; slowest "
+                 f"time constant {tau:.4g} s", "sampled-loop-stable")]
+    if not weak_noise_velocity:
+        m = settled_loop_map(design)
+        out.append(_cond("settled_loop_map_stable", m.spectral_radius,
+                         f"hot tip (weak_noise_velocity fails): the settled-tip map grows by "
+                         f"{m.spectral_radius:.4g} per sample (k_x/k_c = {c.k_x / design.plant.k_c:.3g})",
+                         "settled-loop-map-stable"))
+    return tuple(out)
+
+
+def check_sampled(design: Design, *, margin: float = 10.0, travel: float | None = None) -> CheckResult:
+    """:func:`nanofb.check.check_design` plus :func:`sampled_conditions` (what ``nanofb check`` prints)."""
+    base = check_design(design, margin=margin, travel=travel)
+    names = {cc.name: cc for cc in base.conditions}
+    wnv = names.get("weak_noise_velocity")
+    extra = sampled_conditions(design, weak_noise_velocity=wnv is None or wnv.passed)
+    return CheckResult(design=base.design, conditions=base.conditions + extra, margin=base.margin,
+                       travel=base.travel)
