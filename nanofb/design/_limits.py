@@ -193,7 +193,8 @@ def spec_limits(design: Design, spec: Spec | None = None) -> LimitReport:
             limits.append(Limit(sk, pred, allowed, u, key, need, unit,
                                 f"{what} for the best causal design ({best.candidate.label()}): limited by "
                                 f"{key} = {have:.3g} {unit}; needed {key} <= {need:.3g} {unit} "
-                                f"({have / need:.3g}x lower)" if need > 0 else
+                                f"({have / need:.3g}x lower)" + (" even with D_eta = 0" if key == "D_xi" else "")
+                                if need > 0 else
                                 f"{what}: limited by {key}; no positive value meets it in the search box"))
     if ratios.get("stick_slip", 0.0) >= 1.0 and best.stable:
         need = _needed_kx(nominal, spec)

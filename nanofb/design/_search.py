@@ -22,7 +22,9 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from .._params import Design, Spec
-from ..validate import ValidationResult, validate_design
+from .._config import CostError
+from ..sim import simulation_cost
+from ..validate import ValidationResult, default_t_end, validate_design
 from ._limits import Limit, LimitReport, spec_limits
 from ._screen import Candidate, Prediction, SearchBox, predict
 
@@ -45,8 +47,9 @@ class DesignSearch:
     validated : bool
     design : Design
         The best candidate (validated or not), with the spec.
-    validation : ValidationResult
-        Its final validation (the run ``nanofb validate`` repeats).
+    validation : ValidationResult or None
+        Its final validation (the run ``nanofb validate`` repeats); ``None`` when no candidate could
+        be simulated (the cost pre-flight refused them all: see ``tried``).
     limits : LimitReport
     edges : tuple of str
         Search-box edges the design lies on, with units.
@@ -56,7 +59,7 @@ class DesignSearch:
 
     validated: bool
     design: Design
-    validation: ValidationResult
+    validation: ValidationResult | None
     limits: LimitReport
     edges: tuple[str, ...] = ()
     tried: tuple[dict[str, Any], ...] = field(default_factory=tuple)
@@ -67,9 +70,12 @@ class DesignSearch:
         lines = [f"nanofb design --validate: {'VALIDATED' if self.validated else 'NOT validated'}",
                  f"estimator {c.estimator}, feed-forward {'on' if c.feedforward else 'off'}, "
                  f"k_x = {c.k_x:.6g} N/m, k_I = {c.k_I:.6g} N/(m*s), Ts = {c.sample_period:.6g} s",
-                 self.validation.summary_line(), ""]
-        lines += self.validation.check.table().splitlines()
+                 self.validation.summary_line() if self.validation else "not simulated (see tried)", ""]
+        if self.validation is not None:
+            lines += self.validation.check.table().splitlines()
         lines += [f"edge of the search box: {e}" for e in self.edges]
+        lines += [f"simulated: {t['candidate']}, seed {t['seed']}, {t['paths']} paths: "
+                  + ("pass" if t["passed"] else "FAIL " + ", ".join(t["failed"])) for t in self.tried]
         if not self.validated:
             lines += [f"limit: {t}" for t in self.limits.lines()] or ["limit: none identified by the analysis"]
         return "\n".join(lines)
@@ -80,7 +86,7 @@ class DesignSearch:
         doc = {"validated": self.validated, "design": self.design.name,
                "controller": {"estimator": c.estimator, "feedforward": c.feedforward, "k_x_N_per_m": c.k_x,
                               "k_I_N_per_m_s": c.k_I, "Ts_s": c.sample_period, "T_s": c.T},
-               "validation": self.validation.to_dict(), "limits": self.limits.to_dict(),
+               "validation": None if self.validation is None else self.validation.to_dict(), "limits": self.limits.to_dict(),
                "edges": list(self.edges), "tried": list(self.tried)}
         return json.dumps(doc, allow_nan=False, default=lambda v: None if isinstance(v, float) else str(v))
 
@@ -103,12 +109,29 @@ def _refine(design: Design, spec: Spec, box: SearchBox, preds: list[Prediction])
                         seen.add(cand)
                         extra.append(predict(design, cand))
     allp = list(preds) + extra
-    return sorted(allp, key=lambda p: _rank(p, spec, design))
+    best = min(p.score(spec, design) for p in allp)
+    return sorted(allp, key=lambda p: _rank(p, spec, design, best))
 
 
-def _rank(p: Prediction, spec: Spec, design: Design) -> tuple[int, float]:
+def validation_seconds(design: Design, p: Prediction, *, n_paths: int = FINAL_PATHS) -> float:
+    """Estimated seconds of one validation run of candidate ``p`` (:func:`nanofb.sim.simulation_cost`).
+
+    The duration is the one ``validate_design`` picks: ``10 tau``, ``tau = -Ts/ln(rho)``.
+    """
+    d = p.candidate.apply(design).nominal()
+    tau = -p.candidate.Ts / math.log(p.rho) if 0.0 < p.rho < 1.0 else math.inf
+    return simulation_cost(d, t_end=default_t_end(d, tau), n_paths=n_paths).seconds
+
+
+def _rank(p: Prediction, spec: Spec, design: Design, best: float) -> tuple[int, float]:
+    """Meeting every predicted item with margin 0.9: cheapest validation first. Otherwise, within 2x
+    of the best score (an infeasible box: the candidate that confirms it cheapest), then by score."""
     s = p.score(spec, design)
-    return (0, p.rho) if s < 0.9 else (1, s)
+    if s < 0.9:
+        return (0, validation_seconds(design, p))
+    if math.isfinite(s) and s <= 2.0 * best:
+        return (1, validation_seconds(design, p))
+    return (2, s)
 
 
 def _say(progress: bool) -> Callable[[str], None]:
@@ -150,13 +173,21 @@ def design_validate(design: Design, *, spec: Spec | None = None, seed: int = 0, 
     tried: list[dict[str, Any]] = []
     chosen: tuple[Design, ValidationResult] | None = None
     first: tuple[Design, ValidationResult] | None = None
-    for i, p in enumerate(preds[:N_SIMULATED]):
+    # a predicted-infeasible box: simulate its best candidate once, to confirm (not to search)
+    n_sim = N_SIMULATED if preds[0].score(spec, design.nominal()) < 1.0 else 1
+    for i, p in enumerate(preds[:n_sim]):
         cand_design = replace(p.candidate.apply(design), spec=spec, name=design.name)
         ok = True
         for k in range(SEEDS):
-            say(f"candidate {i + 1}/{N_SIMULATED}: {p.candidate.label()}: seed {seed + 1 + k} ...")
-            v = validate_design(cand_design, n_paths=SCREEN_PATHS, seed=seed + 1 + k, progress=False,
-                                scheduler=scheduler)
+            say(f"candidate {i + 1}/{n_sim}: {p.candidate.label()}: seed {seed + 1 + k} ...")
+            try:
+                v = validate_design(cand_design, n_paths=SCREEN_PATHS, seed=seed + 1 + k, progress=False,
+                                    scheduler=scheduler)
+            except CostError as exc:
+                tried.append({"candidate": p.candidate.label(), "seed": seed + 1 + k, "paths": SCREEN_PATHS,
+                              "passed": False, "failed": [f"not simulated: {exc}"]})
+                ok = False
+                break
             tried.append({"candidate": p.candidate.label(), "seed": seed + 1 + k, "paths": SCREEN_PATHS,
                           "passed": v.all_passed, "failed": [c.name for c in v.check.failed]})
             if first is None:
@@ -167,7 +198,12 @@ def design_validate(design: Design, *, spec: Spec | None = None, seed: int = 0, 
         if not ok:
             continue
         say(f"candidate {i + 1}: final validation, seed {seed}, {FINAL_PATHS} paths ...")
-        v = validate_design(cand_design, n_paths=FINAL_PATHS, seed=seed, progress=False, scheduler=scheduler)
+        try:
+            v = validate_design(cand_design, n_paths=FINAL_PATHS, seed=seed, progress=False, scheduler=scheduler)
+        except CostError as exc:
+            tried.append({"candidate": p.candidate.label(), "seed": seed, "paths": FINAL_PATHS, "passed": False,
+                          "failed": [f"not simulated: {exc}"]})
+            continue
         tried.append({"candidate": p.candidate.label(), "seed": seed, "paths": FINAL_PATHS,
                       "passed": v.all_passed, "failed": [c.name for c in v.check.failed]})
         first = (cand_design, v) if first is None else first
@@ -175,11 +211,12 @@ def design_validate(design: Design, *, spec: Spec | None = None, seed: int = 0, 
             chosen = (cand_design, v)
             break
     validated = chosen is not None
+    if chosen is None and first is None:  # nothing could be simulated: the best prediction, unvalidated
+        first = (replace(preds[0].candidate.apply(design), spec=spec, name=design.name), None)
     best_design, val = chosen if chosen is not None else first
-    best_cand = next(p.candidate for p in preds if p.candidate.apply(design).controller == replace(
-        best_design.controller))
+    best_cand = next(p.candidate for p in preds if p.candidate.apply(design).controller == best_design.controller)
     edges = tuple(limits.box.edges(best_cand))
-    if not validated and not limits.limits:
+    if not validated and not limits.limits and val is not None:
         limits = replace(limits, limits=(_sim_limit(val),))
     say(("VALIDATED: " if validated else "NOT validated: ") + best_cand.label())
     return DesignSearch(validated=validated, design=best_design, validation=val, limits=limits, edges=edges,
