@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from .._config import progress_enabled
 from .._inputs import InputError
 from .._params import Design
@@ -164,9 +166,12 @@ class Runner:
         if key in self._cache:
             return self._cache[key]
         _, _, n_paths, t_end, seed, save_every = key
-        res = simulate(design, controller=controller, t_end=t_end, n_paths=n_paths, seed=seed,
-                       save_every=save_every, progress=self.progress, force=self.settings.force,
-                       scheduler=self.settings.scheduler)
+        # a diverging path overflows in the Python estimators (slow path) before the kernel marks it
+        # diverged: the divergence is what the run reports (status, no_divergence), not a warning
+        with np.errstate(over="ignore", invalid="ignore"):
+            res = simulate(design, controller=controller, t_end=t_end, n_paths=n_paths, seed=seed,
+                           save_every=save_every, progress=self.progress, force=self.settings.force,
+                           scheduler=self.settings.scheduler)
         self._cache[key] = res
         self.log.append({"design": design.name, "controller": getattr(controller, "name", controller),
                          **res.summary()})
