@@ -1,7 +1,10 @@
-"""``nanofb region DESIGN --x NAME:MIN:MAX:N --y NAME:MIN:MAX:N [--log] [-o FILE] [--json]``.
+"""``nanofb region DESIGN --x NAME:MIN:MAX:N --y NAME:MIN:MAX:N [--log] [--sampled] [-o FILE] [--json]``.
 
 Axes are two of ``k_x`` [N/m], ``k_I`` [N/(m*s)], ``T`` [s], ``gamma_ft`` [1/s]
-(plain numbers in these units). Exit status: 0 computed, 2 unusable input.
+(plain numbers in these units), and ``Ts`` [s] with ``--sampled``: the region of the sampled loop
+as the design's controller runs it (its estimator, feed-forward, ``Ts``;
+:func:`nanofb.analysis.sampled_region`) beside the continuous one. Exit status: 0 computed,
+2 unusable input.
 """
 
 from __future__ import annotations
@@ -11,7 +14,7 @@ import json
 import sys
 
 from .._inputs import GAIN_AXES, parse_axis, resolve_design
-from ..analysis import axis_values, stability_region
+from ..analysis import axis_values, sampled_region, stability_region
 from ..symbolic import PHASE_MODELS
 from . import UsageError, check_figure_output
 
@@ -49,16 +52,57 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--mc-samples", type=int, default=200, metavar="N",
                    help="Monte Carlo samples per gain point for the robust cross-check (0: off)")
     p.add_argument("--seed", type=int, default=0, help="Monte Carlo seed")
+    p.add_argument("--sampled", action="store_true",
+                   help="the sampled-data region instead (spectral radius < 1 of the loop with the design's "
+                   "estimator, feed-forward and Ts; axes may include Ts [s])")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
+
+
+def _axis(text: str, option: str, sampled: bool) -> tuple[str, float, float, int]:
+    """``parse_axis``, and with ``--sampled`` also ``Ts:MIN:MAX:N`` (MIN > 0)."""
+    if sampled and text.startswith("Ts:"):
+        name, lo, hi, n = parse_axis("T:" + text[3:], option)
+        return "Ts", lo, hi, n
+    return parse_axis(text, option)
+
+
+def _run_sampled(args: argparse.Namespace, design, xn, xs, yn, ys) -> int:
+    c = design.controller
+    result = sampled_region(design, estimator=c.estimator, feedforward=c.feedforward,
+                            refine=c.estimator != "paper" or not {xn, yn} & {"Ts", "T"},
+                            **{xn: xs, yn: ys}, **c.estimator_params())
+    if args.output:
+        import matplotlib  # only when a plot is asked for: matplotlib is slow to import
+
+        matplotlib.use("Agg")
+        try:
+            result.plot().savefig(args.output)
+        except (OSError, ValueError) as exc:
+            raise UsageError(f"--output: cannot write {args.output!r} ({exc})") from None
+    out = result.to_dict()
+    out["output"] = args.output
+    if args.json:
+        sys.stdout.write(json.dumps(out, allow_nan=False, default=float) + "\n")
+    else:
+        stable = result.stable
+        x0, y0 = result.design_point
+        print(f"design {design.name!r}: sampled loop ({result.estimator}, feed-forward "
+              f"{'on' if c.feedforward else 'off'}), {xs.size} x {ys.size} grid of {xn} [{result.unit(xn)}] x "
+              f"{yn} [{result.unit(yn)}]; design point ({x0:g}, {y0:g})")
+        print(f"  sampled-stable fraction        {float(stable.mean()):.4g}")
+        print(f"  continuous-stable fraction     {float(result.continuous_stable.mean()):.4g}")
+        if args.output:
+            print(f"plot written to {args.output}")
+    return 0
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``nanofb region``; returns the exit status."""
     check_figure_output(args.output, "--output")
     design = resolve_design(args.design)
-    xn, xlo, xhi, nx = parse_axis(args.x, "--x")
-    yn, ylo, yhi, ny = parse_axis(args.y, "--y")
+    xn, xlo, xhi, nx = _axis(args.x, "--x", args.sampled)
+    yn, ylo, yhi, ny = _axis(args.y, "--y", args.sampled)
     if xn == yn:
         raise UsageError(f"--x and --y must differ, both are {xn}")
     for flag, lo, opt in ((args.xlog, xlo, "--xlog"), (args.ylog, ylo, "--ylog")):
@@ -70,6 +114,8 @@ def run(args: argparse.Namespace) -> int:
     ylog = args.ylog or (args.log and ylo > 0)
     xs = axis_values(xlo, xhi, nx, log=xlog)
     ys = axis_values(ylo, yhi, ny, log=ylog)
+    if args.sampled:
+        return _run_sampled(args, design, xn, xs, yn, ys)
     result = stability_region(
         design, axes=(xn, yn), **{xn: xs, yn: ys}, robust=False if args.no_robust else None, phase=args.phase,
         floquet=args.floquet, floquet_grid=args.floquet_grid, n_sub=args.n_sub, mc_samples=args.mc_samples,
