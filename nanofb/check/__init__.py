@@ -6,9 +6,9 @@ See ``docs/conditions.md`` for the derivation of each condition.
 """
 
 from ._check import DEFAULT_DURATION as DEFAULT_DURATION
+from ._check import WINDOW_CONDITIONS as WINDOW_CONDITIONS
 from ._check import assert_design_ok as assert_design_ok
 from ._check import check_design as check_design
-from ._check import WINDOW_CONDITIONS as WINDOW_CONDITIONS
 from ._check import default_travel as default_travel
 from ._conditions import CONDITIONS as CONDITIONS
 from ._conditions import condition_names as condition_names

@@ -22,8 +22,8 @@ from dataclasses import replace
 from typing import Any
 
 from .._design_file import dump_design
-from .._params import Design
 from .._inputs import parse_bounds, parse_margin, parse_travel, resolve_design
+from .._params import Design
 from ..analysis import OBJECTIVES, design_gains
 from . import UsageError, check_figure_output, check_output
 from ._validate import open_scheduler

@@ -21,8 +21,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from .._params import Design, Spec
 from .._config import CostError
+from .._params import Design, Spec
 from ..sim import simulation_cost
 from ..validate import ValidationResult, default_t_end, validate_design
 from ._limits import Limit, LimitReport, spec_limits
@@ -134,7 +134,10 @@ def _rank(p: Prediction, spec: Spec, design: Design, best: float) -> tuple[int, 
     return (2, s)
 
 
-def _say(progress: bool) -> Callable[[str], None]:
+def _say(progress: bool | Callable[[str], None]) -> Callable[[str], None]:
+    if callable(progress):
+        return progress
+
     def echo(text: str) -> None:
         if progress:
             print(f"design: {text}", file=sys.stderr, flush=True)
@@ -142,7 +145,7 @@ def _say(progress: bool) -> Callable[[str], None]:
 
 
 def design_validate(design: Design, *, spec: Spec | None = None, seed: int = 0, scheduler: Any = None,
-                    progress: bool = True) -> DesignSearch:
+                    progress: bool | Callable[[str], None] = True) -> DesignSearch:
     """Search the spec's box for a controller that the nonlinear simulator validates.
 
     Parameters
@@ -155,8 +158,8 @@ def design_validate(design: Design, *, spec: Spec | None = None, seed: int = 0, 
         Seed of the final validation (the screening validations use ``seed + 1, ...``).
     scheduler : optional
         A Dask scheduler (client) for the ensembles; default local threads.
-    progress : bool
-        Print one line per stage to stderr.
+    progress : bool or callable
+        Print one line per stage to stderr, or pass each line to this callable (the notebook panel).
 
     Returns
     -------

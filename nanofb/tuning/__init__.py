@@ -12,6 +12,7 @@ is cached, so moving the design point only moves the marker),
 from ._app import ANALYSIS_PARTS as ANALYSIS_PARTS
 from ._app import GainTuner as GainTuner
 from ._app import guarded_callback as guarded_callback
+from ._design_panel import DesignPanel as DesignPanel
 from ._figure import render_png as render_png
 from ._figure import tuning_figure as tuning_figure
 from ._html import FAIL_COLOR as FAIL_COLOR

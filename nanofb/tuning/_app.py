@@ -22,6 +22,7 @@ from .._params import Design, DesignError, Uncertainty
 from .._presets import PRESETS
 from ..check import check_design
 from ..sim import CONTROLLERS, MIN_STATIONARY_PATHS
+from ._design_panel import DesignPanel
 from ._figure import new_figure, render_png, tuning_figure
 from ._html import check_table_html, error_html
 from ._poles import pole_map
@@ -143,6 +144,8 @@ class GainTuner:
         self.run_button.on_click(guard(lambda _: self.run_sim()))
         self.ensemble_button.on_click(guard(lambda _: self.run_ensemble()))
         self.save_button.on_click(guard(lambda _: self.save()))
+        # "design and validate" on the chosen preset (nanofb design --validate)
+        self.design_panel = DesignPanel(lambda: self._bases[self.preset.value], guard=guard)
 
         gains = w.VBox(list(self.sliders.values()))
         keys = list(self.box)
@@ -158,6 +161,7 @@ class GainTuner:
             runs, self.images["sim"],
             ens, self.ensemble_out, self.ensemble_text, self.images["ensemble"],
             save, self.save_status,
+            self.design_panel.widget,
         ])
         self.refresh()
 

@@ -18,12 +18,12 @@ from ._paper_loop import paper_estimator_bias as paper_estimator_bias
 from ._runs import Runner as Runner
 from ._runs import RunSettings as RunSettings
 from ._runs import output_interval as output_interval
-from ._validate import ValidationResult as ValidationResult
-from ._validate import box_corners as box_corners
-from ._validate import validate_design as validate_design
-from ._validate import box_samples as box_samples
 from ._spec import Z95 as Z95
 from ._spec import SpecPrediction as SpecPrediction
 from ._spec import default_t_end as default_t_end
 from ._spec import spec_prediction as spec_prediction
 from ._spec import upper_bound as upper_bound
+from ._validate import ValidationResult as ValidationResult
+from ._validate import box_corners as box_corners
+from ._validate import box_samples as box_samples
+from ._validate import validate_design as validate_design
