@@ -37,8 +37,8 @@ from ._params import (
 from ._quantity import _show, parse_quantity
 from ._ranges import check_ranges
 
-__all__ = ["load_design", "loads_design", "dump_design", "design_to_toml", "parse_quantity", "ACCEPTED_KEYS", "CHOICE_KEYS",
-           "MAX_FILE_BYTES", "MAX_NAME_CHARS"]
+__all__ = ["load_design", "loads_design", "dump_design", "design_to_toml", "parse_quantity", "ACCEPTED_KEYS",
+           "CHOICE_KEYS", "MAX_FILE_BYTES", "MAX_NAME_CHARS"]
 
 _SECTIONS: dict[str, type] = {
     "plant": Plant,

@@ -398,10 +398,12 @@ class ControllerParams:
         if not isinstance(self.feedforward, bool):
             raise DesignError("controller.feedforward", f"must be true or false, got {self.feedforward!r}")
         if self.lowpass_tau is not None and self.estimator != "direct":
-            raise DesignError("controller.lowpass_tau", f"is for the direct estimator only, not {self.estimator!r}")
+            raise DesignError("controller.lowpass_tau",
+                              f"is for the direct estimator only, not {self.estimator!r}")
         for key in ("kalman_design_phase", "kalman_disturbance"):
             if getattr(self, key) is not None and self.estimator != "kalman":
-                raise DesignError(f"controller.{key}", f"is for the kalman estimator only, not {self.estimator!r}")
+                raise DesignError(f"controller.{key}",
+                                  f"is for the kalman estimator only, not {self.estimator!r}")
 
     @property
     def sample_period(self) -> float:
@@ -414,8 +416,9 @@ class ControllerParams:
 
     def choice(self) -> dict[str, Any]:
         """The estimator choice as keywords of :func:`nanofb.sim.design_controller`."""
-        return {"estimator": self.estimator, "feedforward": self.feedforward, "lowpass_tau": self.lowpass_tau,
-                "kalman_design_phase": self.kalman_design_phase, "kalman_disturbance": self.kalman_disturbance}
+        return {"estimator": self.estimator, "feedforward": self.feedforward,
+                "lowpass_tau": self.lowpass_tau, "kalman_design_phase": self.kalman_design_phase,
+                "kalman_disturbance": self.kalman_disturbance}
 
     def estimator_params(self) -> dict[str, float]:
         """Parameters of :func:`nanofb.estimators.estimator_choice` for the chosen estimator."""
@@ -492,7 +495,8 @@ class Spec:
         for name in ("k_x", "k_I", "T", "gamma_ft"):
             lo, hi = getattr(self, f"{name}_min"), getattr(self, f"{name}_max")
             if lo is not None and hi is not None and not lo <= hi:
-                raise DesignError(f"spec.{name}_min", f"{lo:g} {UNITS[name]} exceeds {name}_max = {hi:g} {UNITS[name]}")
+                raise DesignError(f"spec.{name}_min",
+                                  f"{lo:g} {UNITS[name]} exceeds {name}_max = {hi:g} {UNITS[name]}")
 
     def sigma_x_limit(self, design: Design) -> float:
         """``sigma_x_max`` [nm], default ``a/4`` of ``design``."""

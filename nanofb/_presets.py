@@ -174,8 +174,9 @@ def example_toml(design: Design, *, description: str | None = None) -> str:
     lines += [f'{k} = "{_number(v)} {FILE_UNITS[k]}"' for k, v in c.gains().items()]
     if c.estimator != "paper" or not c.feedforward:
         lines += [f"estimator = {json.dumps(c.estimator)}", f"feedforward = {str(c.feedforward).lower()}"]
+    options = ("lowpass_tau", "kalman_design_phase", "kalman_disturbance")
     lines += [f'{k} = "{_number(getattr(c, k))} {FILE_UNITS[k]}"'
-              for k in ("lowpass_tau", "kalman_design_phase", "kalman_disturbance") if getattr(c, k) is not None]
+              for k in options if getattr(c, k) is not None]
     if design.controller.Ts is None:
         Ts = _number(design.controller.sample_period)
         lines.append(f'# Ts = "{Ts} s"   # sample period; default T/100')
@@ -184,7 +185,8 @@ def example_toml(design: Design, *, description: str | None = None) -> str:
                   "# true plant = nominal + these signed offsets; the robust analysis uses |D|"]
         lines += [f'{k} = "{_number(v)} {FILE_UNITS[k]}"' for k, v in asdict(design.uncertainty).items()]
     if design.spec is not None:
-        lines += ["", "[spec]", "# what the design must achieve (README, \"Design files\"); absent keys: defaults"]
+        lines += ["", "[spec]",
+                  "# what the design must achieve (README, \"Design files\"); absent keys: defaults"]
         for k, v in asdict(design.spec).items():
             if isinstance(v, str):
                 lines.append(f"{k} = {json.dumps(v)}")

@@ -32,8 +32,8 @@ def test_the_settled_map_is_added_where_weak_noise_velocity_fails():
 
 
 def test_region_sampled_cli(capsys):
-    code = main(["region", str(DESIGNED), "--sampled", "--x", "k_x:1:1000:4", "--y", "Ts:1e-6:1e-4:3", "--log",
-                 "--json"])
+    code = main(["region", str(DESIGNED), "--sampled", "--x", "k_x:1:1000:4", "--y", "Ts:1e-6:1e-4:3",
+                 "--log", "--json"])
     doc = json.loads(capsys.readouterr().out)
     assert code == 0 and doc["estimator"] == "kalman" and doc["y"]["name"] == "Ts" and doc["y"]["unit"] == "s"
     assert main(["region", str(DESIGNED), "--x", "k_x:1:1000:4", "--y", "Ts:1e-6:1e-4:3"]) == 2

@@ -23,7 +23,7 @@ def test_examples_match_presets(path):
 
 @pytest.mark.parametrize("path", sorted(EXAMPLES.glob("*-design.toml")), ids=lambda p: p.stem)
 def test_designed_examples_keep_the_presets_plant(path):
-    """``nanofb design --validate`` output: the preset's plant, motion and initial state, its own controller."""
+    """``nanofb design --validate`` output: the preset's plant, motion and initial state; its controller."""
     d = load_design(path)
     p = PRESETS[d.name]
     assert (d.plant, d.motion, d.initial, d.uncertainty) == (p.plant, p.motion, p.initial, p.uncertainty)

@@ -1,4 +1,4 @@
-"""``spec_limits``: the named limit is the one that fails (relax it to the computed value and the spec is met)."""
+"""``spec_limits``: the named limit is the one that fails (relaxed to the computed value, the spec is met)."""
 
 import math
 from dataclasses import replace

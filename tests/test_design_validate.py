@@ -32,7 +32,8 @@ def test_weak_noise_quiet_is_validated_with_a_causal_estimator(quiet_search):
 def test_validate_repeats_the_final_validation(quiet_search):
     """The design's own validation is exactly what ``validate_design`` (defaults) gives again."""
     again = validate_design(quiet_search.design, progress=False)
-    assert [c.lhs for c in again.check.conditions] == [c.lhs for c in quiet_search.validation.check.conditions]
+    first = quiet_search.validation.check.conditions
+    assert [c.lhs for c in again.check.conditions] == [c.lhs for c in first]
 
 
 def test_the_committed_example_passes_check_and_validate(capsys):

@@ -176,7 +176,8 @@ _SECTION.update({f.name: "spec" for f in fields(Spec)})
 def _set(design, name, value):
     sec = _SECTION[name]
     extra = {"T": {"Ts": None}, "Ts": {"T": max(value, 0.1)},  # keep T a multiple of Ts
-             "lowpass_tau": {"estimator": "direct"}, "kalman_disturbance": {"estimator": "kalman"}}.get(name, {})
+             "lowpass_tau": {"estimator": "direct"},
+             "kalman_disturbance": {"estimator": "kalman"}}.get(name, {})
     if sec == "spec":
         return replace(design, spec=Spec(**{name: value}))
     return replace(design, **{sec: replace(getattr(design, sec), **{name: value, **extra})})

@@ -74,7 +74,8 @@ def test_bad_spec_exits_2_from_every_command(tmp_path, capsys):
 
 def test_round_trip_through_the_writer_and_the_example():
     base = PRESETS["weak-noise"]
-    d = replace(base, controller=replace(base.controller, estimator="direct", feedforward=False, lowpass_tau=1e-3),
+    ctrl = replace(base.controller, estimator="direct", feedforward=False, lowpass_tau=1e-3)
+    d = replace(base, controller=ctrl,
                 spec=Spec(sigma_x_max=0.01, k_x_max=1e4, robust=False, stick_slip="allow"))
     assert loads_design(design_to_toml(d)) == d
     assert loads_design(example_toml(d)) == d
@@ -89,7 +90,8 @@ def test_values_stay_numeric_and_the_choice_maps_to_the_registry():
     from nanofb.sim import design_controller
 
     base = PRESETS["weak-noise"]
-    d = replace(base, controller=replace(base.controller, estimator="direct", lowpass_tau=1e-3, feedforward=False))
+    ctrl = replace(base.controller, estimator="direct", lowpass_tau=1e-3, feedforward=False)
+    d = replace(base, controller=ctrl)
     assert all(isinstance(v, float) for v in d.values().values())
     assert design_controller(**d.controller.choice()).name == "direct(tau=0.001, feedforward=off)"
 
@@ -98,7 +100,8 @@ def test_simulate_uses_the_designs_estimator_by_default():
     from nanofb.sim import simulate
 
     base = PRESETS["weak-noise-quiet"]
-    d = replace(base, controller=replace(base.controller, k_x=100.0, k_I=1e4, T=1e-3, Ts=1e-5, estimator="kalman"))
+    ctrl = replace(base.controller, k_x=100.0, k_I=1e4, T=1e-3, Ts=1e-5, estimator="kalman")
+    d = replace(base, controller=ctrl)
     a = simulate(d, t_end=2e-3, n_paths=2, progress=False)
     b = simulate(d, controller="kalman", t_end=2e-3, n_paths=2, progress=False)
     assert a.ds.attrs["controller"] == "kalman"

@@ -45,13 +45,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("design", help="design file (TOML) or preset:NAME")
     p.add_argument("-o", "--output", default=None, metavar="OUT.toml",
-                   help="design file to write (required without --validate; with it default NAME-design.toml)")
+                   help="design file to write (required without --validate; with it default "
+                   "NAME-design.toml)")
     p.add_argument("--validate", action="store_true",
-                   help="search k_x, k_I, Ts (>= spec Ts_min), the estimator and the feed-forward by the sampled "
-                   "analysis, then validate the best candidates in the nonlinear simulator against the [spec]")
+                   help="search k_x, k_I, Ts (>= spec Ts_min), the estimator and the feed-forward by the "
+                   "sampled analysis, then validate the best candidates in the nonlinear simulator against "
+                   "the [spec]")
     p.add_argument("--scheduler", default=None, metavar="SPEC",
-                   help="with --validate: Dask scheduler for the ensembles (local, local:N, tcp://HOST:PORT)")
-    p.add_argument("--seed", type=int, default=0, help="with --validate: seed of the final validation (default 0)")
+                   help="with --validate: Dask scheduler for the ensembles (local, local:N, "
+                   "tcp://HOST:PORT)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="with --validate: seed of the final validation (default 0)")
     p.add_argument("--objective", default="margin", choices=tuple(OBJECTIVES),
                    help="what to optimize (default margin)")
     p.add_argument("--vary", default="k_x,k_I", metavar="NAMES",

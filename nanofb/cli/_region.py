@@ -88,8 +88,8 @@ def _run_sampled(args: argparse.Namespace, design, xn, xs, yn, ys) -> int:
         stable = result.stable
         x0, y0 = result.design_point
         print(f"design {design.name!r}: sampled loop ({result.estimator}, feed-forward "
-              f"{'on' if c.feedforward else 'off'}), {xs.size} x {ys.size} grid of {xn} [{result.unit(xn)}] x "
-              f"{yn} [{result.unit(yn)}]; design point ({x0:g}, {y0:g})")
+              f"{'on' if c.feedforward else 'off'}), {xs.size} x {ys.size} grid of {xn} [{result.unit(xn)}] "
+              f"x {yn} [{result.unit(yn)}]; design point ({x0:g}, {y0:g})")
         print(f"  sampled-stable fraction        {float(stable.mean()):.4g}")
         print(f"  continuous-stable fraction     {float(result.continuous_stable.mean()):.4g}")
         if args.output:

@@ -54,8 +54,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("design", help="design file (TOML) or preset:NAME")
     p.add_argument("--paths", type=int, default=20, help="paths per run (default 20)")
     p.add_argument("--t-end", type=float, default=None,
-                   help="duration of each run [s], a multiple of Ts (default 10x the slowest closed-loop time "
-                   "constant, at most 20 s)")
+                   help="duration of each run [s], a multiple of Ts (default 10x the slowest closed-loop "
+                   "time constant, at most 20 s)")
     p.add_argument("--controller", default=None,
                    help="controller (default the design's controller.estimator; also the idealizations "
                    "analysis, ideal, or paper-zoh)")

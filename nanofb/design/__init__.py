@@ -19,4 +19,5 @@ from ._screen import SearchBox as SearchBox
 from ._search import DesignSearch as DesignSearch
 from ._search import design_validate as design_validate
 
-__all__ = ["Candidate", "DesignSearch", "design_validate", "Limit", "LimitReport", "Prediction", "SearchBox", "spec_limits"]
+__all__ = ["Candidate", "DesignSearch", "design_validate", "Limit", "LimitReport", "Prediction", "SearchBox",
+           "spec_limits"]

@@ -189,25 +189,27 @@ def spec_limits(design: Design, spec: Spec | None = None) -> LimitReport:
                 what = f"sigma_x {pred:.3g} nm > sigma_x_max {allowed:.3g} nm"
             else:
                 pred, allowed, sk, u = 3 * best.sigma_v(), design.motion.v_star, "stick_slip", "nm/s"
-                what = f"3 sigma_v = {pred:.3g} nm/s > v* = {allowed:.3g} nm/s (noise stops the tip: stick-slip)"
-            limits.append(Limit(sk, pred, allowed, u, key, need, unit,
-                                f"{what} for the best causal design ({best.candidate.label()}): limited by "
-                                f"{key} = {have:.3g} {unit}; needed {key} <= {need:.3g} {unit} "
-                                f"({have / need:.3g}x lower)" + (" even with D_eta = 0" if key == "D_xi" else "")
-                                if need > 0 else
-                                f"{what}: limited by {key}; no positive value meets it in the search box"))
+                what = (f"3 sigma_v = {pred:.3g} nm/s > v* = {allowed:.3g} nm/s "
+                        "(noise stops the tip: stick-slip)")
+            even = " even with D_eta = 0" if key == "D_xi" else ""
+            text = (f"{what} for the best causal design ({best.candidate.label()}): limited by "
+                    f"{key} = {have:.3g} {unit}; needed {key} <= {need:.3g} {unit} ({have / need:.3g}x lower)"
+                    f"{even}" if need > 0 else
+                    f"{what}: limited by {key}; no positive value meets it in the search box")
+            limits.append(Limit(sk, pred, allowed, u, key, need, unit, text))
     if ratios.get("stick_slip", 0.0) >= 1.0 and best.stable:
         need = _needed_kx(nominal, spec)
-        limits.append(Limit("stick_slip_threshold", best.slip_index, spec.stick_slip_threshold, "1", "k_x_max",
-                            need, "N/m", f"lattice stick-slip index {best.slip_index:.3g} >= "
-                            f"{spec.stick_slip_threshold:g} at k_x <= {box.k_x[1]:.4g} N/m: limited by the k_x "
-                            f"bound; needed k_x >= {need:.4g} N/m (feed-forward off, Prandtl-Tomlinson)"))
+        text = (f"lattice stick-slip index {best.slip_index:.3g} >= {spec.stick_slip_threshold:g} at "
+                f"k_x <= {box.k_x[1]:.4g} N/m: limited by the k_x bound; needed k_x >= {need:.4g} N/m "
+                "(feed-forward off, Prandtl-Tomlinson)")
+        limits.append(Limit("stick_slip_threshold", best.slip_index, spec.stick_slip_threshold, "1",
+                            "k_x_max", need, "N/m", text))
     if ratios.get("hold", 0.0) >= 1.0:
         need = 0.1 * tp.F_f1 / ((2 * math.pi * tp.F_f2 / tp.a + tp.k_c) * design.motion.v_star)
         limits.append(Limit("stick_slip", best.hold_ratio, 0.1, "1", "Ts_min", need, "s",
-                            f"the held command misses {best.hold_ratio:.3g} of the friction's linear range per "
-                            f"sample at Ts >= Ts_min = {spec.Ts_min:.3g} s: limited by Ts_min; needed Ts <= "
-                            f"{need:.3g} s"))
+                            f"the held command misses {best.hold_ratio:.3g} of the friction's linear range "
+                            f"per sample at Ts >= Ts_min = {spec.Ts_min:.3g} s: limited by Ts_min; needed "
+                            f"Ts <= {need:.3g} s"))
     if "stable" in ratios:
         limits.append(Limit("stick_slip", math.inf, 1.0, "1", "Ts_min", math.nan, "s",
                             "no candidate of the search box has a stable sampled loop with a lattice orbit"))
@@ -218,12 +220,13 @@ def spec_limits(design: Design, spec: Spec | None = None) -> LimitReport:
             lo, hi = 0.0, 1.0
             for _ in range(8):
                 mid = 0.5 * (lo + hi)
-                lo, hi = (mid, hi) if _corner_score(_scaled(design, mid), best.candidate, spec) < 1.0 else (lo, mid)
+                ok = _corner_score(_scaled(design, mid), best.candidate, spec) < 1.0
+                lo, hi = (mid, hi) if ok else (lo, mid)
             feasible = False
             limits.append(Limit("robust", worst, 1.0, "1", "uncertainty", lo, "1",
-                                f"the best nominal design ({best.candidate.label()}) fails at a corner of the "
-                                f"uncertainty box (worst item ratio {worst:.3g}): limited by the uncertainty "
-                                f"box; needed: the box scaled by <= {lo:.3g}"))
+                                f"the best nominal design ({best.candidate.label()}) fails at a corner of "
+                                f"the uncertainty box (worst item ratio {worst:.3g}): limited by the "
+                                f"uncertainty box; needed: the box scaled by <= {lo:.3g}"))
             score = max(score, worst)
     return LimitReport(feasible=feasible, limits=tuple(limits), best=best.candidate, score=score,
                        predictions=tuple(preds), box=box)

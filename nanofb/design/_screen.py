@@ -34,8 +34,8 @@ from ..analysis import lattice_orbit, sampled_loop
 
 __all__ = ["SearchBox", "Candidate", "Prediction", "predict", "candidates", "search_box", "SCREEN_ESTIMATORS"]
 
-#: Estimators the screen varies (``paper``: its window filter of ``T/Ts`` taps is analysed at the
-#: design's own gains only, being 100x costlier per candidate; it cannot beat the causal ones, docs/design.md).
+#: Estimators the screen varies (not ``paper``: its window filter of ``T/Ts`` taps is 100x costlier
+#: to analyse per candidate and cannot track the lattice, docs/design.md).
 SCREEN_ESTIMATORS = ("direct", "kalman")
 #: Default search box where the spec sets no bound.
 DEFAULT_BOX = {"k_x": (1.0, 1e4), "k_I": (0.0, 1e7)}
@@ -43,7 +43,7 @@ DEFAULT_BOX = {"k_x": (1.0, 1e4), "k_I": (0.0, 1e7)}
 TS_MAX = 1e-3
 #: Slow-pole rates ``k_I / (k_c + k_x)`` [1/s] searched.
 INTEGRAL_RATES = (10.0, 100.0)
-_PHASES = 4  # frozen phases 0, pi/2, pi, 3pi/2: pi is the lattice's softest (the final word is the simulation's)
+_PHASES = 4  # frozen phases 0, pi/2, pi, 3pi/2: pi is the lattice's softest (the simulation decides)
 _ORBIT_PHASES = 64
 
 
@@ -93,7 +93,8 @@ class Candidate:
 
     def label(self) -> str:
         """``kalman, ff off, Ts = 1e-05 s, k_x = 1000 N/m, k_I = 1e+05 N/(m*s)``."""
-        return (f"{self.estimator}, feed-forward {'on' if self.feedforward else 'off'}, Ts = {self.Ts:.4g} s, "
+        ff = "on" if self.feedforward else "off"
+        return (f"{self.estimator}, feed-forward {ff}, Ts = {self.Ts:.4g} s, "
                 f"k_x = {self.k_x:.4g} N/m, k_I = {self.k_I:.4g} N/(m*s)")
 
 
@@ -173,12 +174,14 @@ def predict(design: Design, cand: Candidate) -> Prediction:
                       v_star=design.motion.v_star)
 
 
-def _unit_cov(d: Design, cand: Candidate, params: dict[str, Any], *, xi: bool) -> tuple[float, float, float, float]:
+def _unit_cov(d: Design, cand: Candidate, params: dict[str, Any], *,
+              xi: bool) -> tuple[float, float, float, float]:
     """``(rho, hold_ratio, Var x, Var v)``, the variances per unit strength of one noise source."""
     p = d.plant
     unit = {"D_xi": 1.0, "D_eta": 0.0} if xi else {"D_xi": 0.0, "D_eta": 1.0}
     r = sampled_loop(replace(d, plant=replace(p, **unit)), estimator=cand.estimator,
-                     feedforward=cand.feedforward, n_phases=_PHASES, periodic=False, covariance=True, **params)
+                     feedforward=cand.feedforward, n_phases=_PHASES, periodic=False, covariance=True,
+                     **params)
     if r.sigma_x is None or r.sigma_v is None:
         return r.spectral_radius, r.hold_ratio, math.inf, math.inf
     return r.spectral_radius, r.hold_ratio, r.sigma_x**2, r.sigma_v**2
@@ -194,7 +197,8 @@ def search_box(design: Design, spec: Spec) -> SearchBox:
     kx, ki = bound("k_x"), bound("k_I")
     if kx[0] > kx[1] or ki[0] > ki[1]:
         raise DesignError("spec", "the gain bounds leave an empty search box")
-    Ts = tuple(t for t in spec.Ts_min * np.array([1, 3, 10, 30, 100, 300, 1000]) if t <= max(TS_MAX, spec.Ts_min))
+    top = max(TS_MAX, spec.Ts_min)
+    Ts = tuple(t for t in spec.Ts_min * np.array([1, 3, 10, 30, 100, 300, 1000]) if t <= top)
     return SearchBox(k_x=kx, k_I=ki, Ts=tuple(float(t) for t in Ts))
 
 

@@ -65,7 +65,7 @@ class DesignSearch:
     tried: tuple[dict[str, Any], ...] = field(default_factory=tuple)
 
     def header(self) -> str:
-        """The comment written at the top of the design file: verdict, controller, validation table, limits."""
+        """The design file's header comment: verdict, controller, validation table, limits."""
         c = self.design.controller
         lines = [f"nanofb design --validate: {'VALIDATED' if self.validated else 'NOT validated'}",
                  f"estimator {c.estimator}, feed-forward {'on' if c.feedforward else 'off'}, "
@@ -77,7 +77,8 @@ class DesignSearch:
         lines += [f"simulated: {t['candidate']}, seed {t['seed']}, {t['paths']} paths: "
                   + ("pass" if t["passed"] else "FAIL " + ", ".join(t["failed"])) for t in self.tried]
         if not self.validated:
-            lines += [f"limit: {t}" for t in self.limits.lines()] or ["limit: none identified by the analysis"]
+            lines += ([f"limit: {t}" for t in self.limits.lines()]
+                      or ["limit: none identified by the analysis"])
         return "\n".join(lines)
 
     def to_json(self) -> str:
@@ -86,7 +87,8 @@ class DesignSearch:
         doc = {"validated": self.validated, "design": self.design.name,
                "controller": {"estimator": c.estimator, "feedforward": c.feedforward, "k_x_N_per_m": c.k_x,
                               "k_I_N_per_m_s": c.k_I, "Ts_s": c.sample_period, "T_s": c.T},
-               "validation": None if self.validation is None else self.validation.to_dict(), "limits": self.limits.to_dict(),
+               "validation": None if self.validation is None else self.validation.to_dict(),
+               "limits": self.limits.to_dict(),
                "edges": list(self.edges), "tried": list(self.tried)}
         return json.dumps(doc, allow_nan=False, default=lambda v: None if isinstance(v, float) else str(v))
 
@@ -202,10 +204,11 @@ def design_validate(design: Design, *, spec: Spec | None = None, seed: int = 0, 
             continue
         say(f"candidate {i + 1}: final validation, seed {seed}, {FINAL_PATHS} paths ...")
         try:
-            v = validate_design(cand_design, n_paths=FINAL_PATHS, seed=seed, progress=False, scheduler=scheduler)
+            v = validate_design(cand_design, n_paths=FINAL_PATHS, seed=seed, progress=False,
+                                scheduler=scheduler)
         except CostError as exc:
-            tried.append({"candidate": p.candidate.label(), "seed": seed, "paths": FINAL_PATHS, "passed": False,
-                          "failed": [f"not simulated: {exc}"]})
+            tried.append({"candidate": p.candidate.label(), "seed": seed, "paths": FINAL_PATHS,
+                          "passed": False, "failed": [f"not simulated: {exc}"]})
             continue
         tried.append({"candidate": p.candidate.label(), "seed": seed, "paths": FINAL_PATHS,
                       "passed": v.all_passed, "failed": [c.name for c in v.check.failed]})
@@ -217,7 +220,8 @@ def design_validate(design: Design, *, spec: Spec | None = None, seed: int = 0, 
     if chosen is None and first is None:  # nothing could be simulated: the best prediction, unvalidated
         first = (replace(preds[0].candidate.apply(design), spec=spec, name=design.name), None)
     best_design, val = chosen if chosen is not None else first
-    best_cand = next(p.candidate for p in preds if p.candidate.apply(design).controller == best_design.controller)
+    best_cand = next(p.candidate for p in preds
+                     if p.candidate.apply(design).controller == best_design.controller)
     edges = tuple(limits.box.edges(best_cand))
     if not validated and not limits.limits and val is not None:
         limits = replace(limits, limits=(_sim_limit(val),))
@@ -227,11 +231,11 @@ def design_validate(design: Design, *, spec: Spec | None = None, seed: int = 0, 
 
 
 def _sim_limit(val: ValidationResult) -> Limit:
-    """The failing simulated items when the analysis predicted none (the linearization is then too optimistic)."""
+    """The failing simulated items when the analysis predicted none (its linearization too optimistic)."""
     failed = val.check.failed
     names = ", ".join(f"{c.name} {c.shown[0]:.3g} vs {c.shown[1]:.3g} {c.shown[2]}" for c in failed)
     c = failed[0] if failed else None
     return Limit(c.name if c else "none", c.lhs if c else math.nan, c.rhs if c else math.nan,
                  c.unit if c else "1", "nonlinearity", math.nan, "1",
-                 f"the analysis predicts the spec is met but the simulation fails {names}: the loop leaves the "
-                 "range of its linearization (no plant value computed)")
+                 f"the analysis predicts the spec is met but the simulation fails {names}: the loop leaves "
+                 "the range of its linearization (no plant value computed)")

@@ -128,8 +128,8 @@ class Runner:
         """Estimated cost of :meth:`run` with these arguments (:func:`nanofb.sim.simulation_cost`)."""
         _, _, n_paths, t_end, _, save_every = self.key(design, controller, n_paths=n_paths, t_end=t_end,
                                                        save_every=save_every)
-        return simulation_cost(design, controller=getattr(controller, "name", controller), t_end=t_end, n_paths=n_paths,
-                               save_every=save_every)
+        return simulation_cost(design, controller=getattr(controller, "name", controller), t_end=t_end,
+                               n_paths=n_paths, save_every=save_every)
 
     def preflight(self, label: str, plan: list[tuple[Design, str]]) -> RunCost:
         """Refuse the planned runs together when their cost is absurd (unless ``settings.force``).

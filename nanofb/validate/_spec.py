@@ -66,7 +66,8 @@ class SpecPrediction:
         def fin(v: float | None) -> float | None:
             return v if v is not None and math.isfinite(v) else None
 
-        return {"sigma_x_sampled_nm": fin(self.sigma_x_sampled), "sigma_x_continuous_nm": fin(self.sigma_x_continuous),
+        return {"sigma_x_sampled_nm": fin(self.sigma_x_sampled),
+                "sigma_x_continuous_nm": fin(self.sigma_x_continuous),
                 "spectral_radius": fin(self.spectral_radius), "tau_slowest_s": fin(self.tau_slowest),
                 "estimator": self.estimator}
 
@@ -80,11 +81,12 @@ def spec_prediction(design: Design, *, estimator: str | None = None, n_phases: i
     nominal = design.nominal()
     c = nominal.controller
     params = c.estimator_params() if estimator in (None, c.estimator) else {}
-    r = sampled_loop(nominal, estimator=estimator or c.estimator, feedforward=c.feedforward, n_phases=n_phases,
-                     periodic=False, **params)
+    r = sampled_loop(nominal, estimator=estimator or c.estimator, feedforward=c.feedforward,
+                     n_phases=n_phases, periodic=False, **params)
     rho = r.spectral_radius
     tau = -r.Ts / math.log(rho) if 0.0 < rho < 1.0 else (0.0 if rho == 0.0 else math.inf)
-    return SpecPrediction(sigma_x_sampled=r.sigma_x, sigma_x_continuous=linear_prediction(nominal)["sigma_x_full_nm"],
+    return SpecPrediction(sigma_x_sampled=r.sigma_x,
+                          sigma_x_continuous=linear_prediction(nominal)["sigma_x_full_nm"],
                           spectral_radius=rho, tau_slowest=tau, estimator=r.estimator)
 
 

@@ -89,7 +89,8 @@ class ValidationResult:
 
     def _repr_html_(self) -> str:
         """Jupyter: the conditions table of the runs, pass/fail coloured."""
-        return check_table_html(self.check, title=f"nanofb validate: {self.check.design} ({self.summary_line()})")
+        return check_table_html(self.check,
+                                title=f"nanofb validate: {self.check.design} ({self.summary_line()})")
 
     def to_junit_xml(self) -> str:
         """JUnit XML: suite ``nanofb validate <design>``, one test case per condition."""
@@ -230,7 +231,8 @@ def validate_design(
     name = getattr(entry, "name", entry)
     notes: list[str] = []
     try:
-        est = name if isinstance(entry, str) and name in ("paper", "direct", "kalman", "ideal", "analysis") else None
+        known = ("paper", "direct", "kalman", "ideal", "analysis")
+        est = name if isinstance(entry, str) and name in known else None
         pred = spec_prediction(design, estimator=est) if est or controller is None else None
     except (DesignError, ValueError, np.linalg.LinAlgError) as exc:
         pred = None
@@ -265,7 +267,8 @@ def validate_design(
     beside = ""
     if pred is not None:
         sx = "unstable" if pred.sigma_x_sampled is None else f"{pred.sigma_x_sampled:.3g} nm"
-        beside = f"; linear prediction: sampled loop ({pred.estimator}) {sx}, continuous {pred.sigma_x_continuous:.3g} nm"
+        beside = (f"; linear prediction: sampled loop ({pred.estimator}) {sx}, continuous "
+                  f"{pred.sigma_x_continuous:.3g} nm")
     conds: list[Condition] = []
     for d in designs:
         res = runner.run(d, entry)
