@@ -49,6 +49,7 @@ from ._sampled import settled_loop_map as settled_loop_map
 # sampled-data analysis of the real loop (estimators, integrator, hold)
 from ._sampled_check import check_sampled as check_sampled  # noqa: E402
 from ._sampled_check import sampled_conditions as sampled_conditions  # noqa: E402
+from ._sampled_check import sampled_cost_note as sampled_cost_note  # noqa: E402
 from ._sampled_loop import SampledLoopResult as SampledLoopResult  # noqa: E402
 from ._sampled_loop import sampled_loop as sampled_loop  # noqa: E402
 from ._sampled_maps import LoopMaps as LoopMaps  # noqa: E402

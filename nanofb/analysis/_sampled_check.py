@@ -6,7 +6,8 @@ They need the sampled analysis, which sits above ``nanofb.check``; :func:`check_
 ``sampled_loop_stable``
     the spectral radius of the linearized sampled loop as the design's controller runs it
     (its estimator, feed-forward switch and ``Ts``; :func:`sampled_loop`, 8 frozen lattice phases)
-    below 1.
+    below 1. Not evaluated for the paper's window filter with ``T/Ts >`` :data:`MAX_WINDOW_TAPS`
+    (:func:`sampled_cost_note` says why; the CLI prints it under the table).
 ``settled_loop_map_stable`` (only where ``weak_noise_velocity`` fails: a hot tip)
     the spectral radius of the settled-tip map (:func:`settled_loop_map`: the tip settles within a
     sample, the loop grows by about ``k_x/k_c`` per sample) below 1.
@@ -21,7 +22,11 @@ from ..check import CheckResult, Condition, check_design
 from ._sampled import settled_loop_map
 from ._sampled_loop import sampled_loop
 
-__all__ = ["sampled_conditions", "check_sampled"]
+__all__ = ["sampled_conditions", "check_sampled", "sampled_cost_note", "MAX_WINDOW_TAPS"]
+
+#: Largest ``T/Ts`` of the paper's window filter analysed: its sampled loop has ``T/Ts + 5`` states,
+#: and each frozen phase costs an eigen-decomposition of that size (``T/Ts = 2000`` takes minutes).
+MAX_WINDOW_TAPS = 400
 
 _DOC = "nanofb: docs/conditions.md#"
 
@@ -30,6 +35,17 @@ def _cond(name: str, rho: float, desc: str, anchor: str) -> Condition:
     return Condition(name=name, passed=bool(rho < 1.0), lhs=float(rho), rhs=1.0, unit="1",
                      ratio=float(rho), source=_DOC + anchor, relation="<", gain_dependent=True,
                      description=desc)
+
+
+def sampled_cost_note(design: Design) -> str | None:
+    """Why the sampled analysis of ``design``'s controller is not computed (too costly), or ``None``."""
+    c = design.controller
+    taps = c.T / c.sample_period
+    if c.estimator == "paper" and taps > MAX_WINDOW_TAPS:
+        return (f"sampled_loop_stable not evaluated: the paper window's T/Ts = {taps:.0f} samples make the "
+                f"sampled analysis an eigenproblem of {taps + 5:.0f} states per lattice phase (more than "
+                f"{MAX_WINDOW_TAPS} + 5); nanofb validate judges this design by simulation")
+    return None
 
 
 def sampled_conditions(design: Design, *, weak_noise_velocity: bool = True) -> tuple[Condition, ...]:
@@ -42,14 +58,9 @@ def sampled_conditions(design: Design, *, weak_noise_velocity: bool = True) -> t
         Whether ``nanofb check``'s ``weak_noise_velocity`` passed (when not, the settled-tip map is added).
     """
     c = design.controller
-    r = sampled_loop(design, estimator=c.estimator, feedforward=c.feedforward, n_phases=8, periodic=False,
-                     covariance=False, **c.estimator_params())
-    rho = r.spectral_radius
-    tau = -r.Ts / math.log(rho) if 0 < rho < 1 else math.inf
-    out = [_cond("sampled_loop_stable", rho,
-                 f"spectral radius {rho:.9g} of the sampled loop ({r.estimator}, feed-forward "
-                 f"{'on' if c.feedforward else 'off'}, Ts = {r.Ts:.4g} s) over 8 lattice phases; slowest "
-                 f"time constant {tau:.4g} s", "sampled-loop-stable")]
+    out: list[Condition] = []
+    if sampled_cost_note(design) is None:
+        out.append(_loop_condition(design))
     if not weak_noise_velocity:
         m = settled_loop_map(design)
         out.append(_cond("settled_loop_map_stable", m.spectral_radius,
@@ -57,6 +68,18 @@ def sampled_conditions(design: Design, *, weak_noise_velocity: bool = True) -> t
                          f"{m.spectral_radius:.4g} per sample (k_x/k_c = {c.k_x / design.plant.k_c:.3g})",
                          "settled-loop-map-stable"))
     return tuple(out)
+
+
+def _loop_condition(design: Design) -> Condition:
+    c = design.controller
+    r = sampled_loop(design, estimator=c.estimator, feedforward=c.feedforward, n_phases=8, periodic=False,
+                     covariance=False, **c.estimator_params())
+    rho = r.spectral_radius
+    tau = -r.Ts / math.log(rho) if 0 < rho < 1 else math.inf
+    return _cond("sampled_loop_stable", rho,
+                 f"spectral radius {rho:.9g} of the sampled loop ({r.estimator}, feed-forward "
+                 f"{'on' if c.feedforward else 'off'}, Ts = {r.Ts:.4g} s) over 8 lattice phases; slowest "
+                 f"time constant {tau:.4g} s", "sampled-loop-stable")
 
 
 def check_sampled(design: Design, *, margin: float = 10.0, travel: float | None = None) -> CheckResult:

@@ -9,7 +9,7 @@ import argparse
 import sys
 
 from .._inputs import resolve_design
-from ..analysis import check_sampled
+from ..analysis import check_sampled, sampled_cost_note
 from . import check_output, write_output
 
 __all__ = ["register", "run"]
@@ -49,4 +49,7 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.write(result.to_json() + "\n")
     else:
         print(result.table())
+        note = sampled_cost_note(design)
+        if note:
+            print(f"note: {note}")
     return 0 if result.all_passed else 1

@@ -86,7 +86,8 @@ class Candidate:
         """``design`` with this controller (``T`` kept a multiple of ``Ts``; estimator options reset)."""
         c = design.controller
         n = max(1, round(c.T / self.Ts))
-        ctrl = replace(c, k_x=self.k_x, k_I=self.k_I, Ts=self.Ts, T=n * self.Ts, estimator=self.estimator,
+        ctrl = replace(c, k_x=self.k_x, k_I=self.k_I, Ts=self.Ts, T=round_sig(n * self.Ts),
+                       estimator=self.estimator,
                        feedforward=self.feedforward, lowpass_tau=None, kalman_design_phase=None,
                        kalman_disturbance=None)
         return replace(design, controller=ctrl)
@@ -199,7 +200,12 @@ def search_box(design: Design, spec: Spec) -> SearchBox:
         raise DesignError("spec", "the gain bounds leave an empty search box")
     top = max(TS_MAX, spec.Ts_min)
     Ts = tuple(t for t in spec.Ts_min * np.array([1, 3, 10, 30, 100, 300, 1000]) if t <= top)
-    return SearchBox(k_x=kx, k_I=ki, Ts=tuple(float(t) for t in Ts))
+    return SearchBox(k_x=kx, k_I=ki, Ts=tuple(round_sig(t) for t in Ts))
+
+
+def round_sig(value: float) -> float:
+    """``value`` on 12 significant digits (``1e-6 * 10`` is ``1e-05``, not ``9.999999999999999e-06``)."""
+    return float(f"{float(value):.12g}")
 
 
 def candidates(design: Design, box: SearchBox) -> list[Candidate]:
@@ -213,6 +219,6 @@ def candidates(design: Design, box: SearchBox) -> list[Candidate]:
             for Ts in box.Ts:
                 for kx in kxs:
                     for rate in INTEGRAL_RATES:
-                        kI = min(max(rate * (design.plant.k_c + kx), box.k_I[0]), box.k_I[1])
+                        kI = round_sig(min(max(rate * (design.plant.k_c + kx), box.k_I[0]), box.k_I[1]))
                         out.append(Candidate(est, ff, Ts, kx, kI))
     return list(dict.fromkeys(out))

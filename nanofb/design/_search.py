@@ -26,7 +26,7 @@ from .._params import Design, Spec
 from ..sim import simulation_cost
 from ..validate import ValidationResult, default_t_end, validate_design
 from ._limits import Limit, LimitReport, spec_limits
-from ._screen import Candidate, Prediction, SearchBox, predict
+from ._screen import Candidate, Prediction, SearchBox, predict, round_sig
 
 __all__ = ["DesignSearch", "design_validate", "N_SIMULATED", "SEEDS"]
 
@@ -106,7 +106,8 @@ def _refine(design: Design, spec: Spec, box: SearchBox, preds: list[Prediction])
                     if not (box.k_x[0] <= kx <= box.k_x[1] and spec.Ts_min <= Ts * (1 + 1e-12)):
                         continue
                     kI = min(max(r * (design.plant.k_c + kx), box.k_I[0]), box.k_I[1])
-                    cand = Candidate(c.estimator, c.feedforward, max(Ts, spec.Ts_min), kx, kI)
+                    cand = Candidate(c.estimator, c.feedforward, round_sig(max(Ts, spec.Ts_min)),
+                                     round_sig(kx), round_sig(kI))
                     if cand not in seen:
                         seen.add(cand)
                         extra.append(predict(design, cand))

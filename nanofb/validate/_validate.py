@@ -33,7 +33,7 @@ import numpy as np
 from .._inputs import InputError
 from .._params import Design, DesignError, Uncertainty
 from .._ranges import check_ranges
-from ..analysis import settled_loop_map
+from ..analysis import sampled_cost_note, settled_loop_map
 from ..check import CheckResult, Condition, check_design, check_table_html
 from ..sim import MIN_STATIONARY_PATHS, design_controller
 from ._metrics import stick_slip, stick_slip_window
@@ -233,7 +233,10 @@ def validate_design(
     try:
         known = ("paper", "direct", "kalman", "ideal", "analysis")
         est = name if isinstance(entry, str) and name in known else None
-        pred = spec_prediction(design, estimator=est) if est or controller is None else None
+        cost = sampled_cost_note(nominal) if est in (None, "paper") else None
+        pred = spec_prediction(design, estimator=est) if (est or controller is None) and not cost else None
+        if cost:
+            notes.append("no sampled-loop prediction: " + cost.split(": ", 1)[1].split("; ")[0])
     except (DesignError, ValueError, np.linalg.LinAlgError) as exc:
         pred = None
         notes.append(f"no sampled-loop prediction: {exc}")
