@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .._params import Design
 from ..check import CheckResult, Condition, check_design
 from ._sampled import settled_loop_map
@@ -72,8 +74,11 @@ def sampled_conditions(design: Design, *, weak_noise_velocity: bool = True) -> t
 
 def _loop_condition(design: Design) -> Condition:
     c = design.controller
-    r = sampled_loop(design, estimator=c.estimator, feedforward=c.feedforward, n_phases=8, periodic=False,
-                     covariance=False, **c.estimator_params())
+    # extreme plants (F_f1 -> 0, say) overflow the matrix exponentials: the radius is then inf/nan,
+    # and the condition fails (nan is not < 1), which is the answer, not a warning
+    with np.errstate(over="ignore", invalid="ignore"):
+        r = sampled_loop(design, estimator=c.estimator, feedforward=c.feedforward, n_phases=8,
+                         periodic=False, covariance=False, **c.estimator_params())
     rho = r.spectral_radius
     tau = -r.Ts / math.log(rho) if 0 < rho < 1 else math.inf
     return _cond("sampled_loop_stable", rho,

@@ -234,7 +234,9 @@ def validate_design(
         known = ("paper", "direct", "kalman", "ideal", "analysis")
         est = name if isinstance(entry, str) and name in known else None
         cost = sampled_cost_note(nominal) if est in (None, "paper") else None
-        pred = spec_prediction(design, estimator=est) if (est or controller is None) and not cost else None
+        wanted = (est or controller is None) and not cost
+        with np.errstate(over="ignore", invalid="ignore"):  # extreme plants: an overflow is "unstable"
+            pred = spec_prediction(design, estimator=est) if wanted else None
         if cost:
             notes.append("no sampled-loop prediction: " + cost.split(": ", 1)[1].split("; ")[0])
     except (DesignError, ValueError, np.linalg.LinAlgError) as exc:
