@@ -106,3 +106,35 @@ def test_simulate_uses_the_designs_estimator_by_default():
     b = simulate(d, controller="kalman", t_end=2e-3, n_paths=2, progress=False)
     assert a.ds.attrs["controller"] == "kalman"
     assert (a.ds["x"].values == b.ds["x"].values).all()
+
+
+def _designed():
+    base = PRESETS["weak-noise-quiet"]
+    ctrl = replace(base.controller, k_x=100.0, k_I=1e4, T=1e-3, Ts=1e-5, estimator="kalman")
+    return replace(base, controller=ctrl)
+
+
+def test_validate_judges_the_spec_in_nm_with_the_prediction_beside():
+    from nanofb.validate import Z95, validate_design
+
+    d = replace(_designed(), spec=Spec(sigma_x_max=1e-6))  # far below the thermal spread
+    res = validate_design(d, n_paths=4, t_end=0.4, progress=False)
+    c = res.check["sigma_x"]
+    assert not c.passed and c.shown[2] == "nm" and c.rhs == pytest.approx(1e-15)
+    run = res.runs[0]["stationary"]
+    assert c.lhs == pytest.approx(run["sigma_x_m"] + Z95 * run["sigma_x_se_m"], rel=1e-9)
+    assert "linear prediction: sampled loop (kalman)" in c.description
+    assert res.prediction is not None and res.prediction.sigma_x_sampled > 0
+    assert "corner" not in res.summary_line() and not res.robust
+
+
+def test_validate_warns_on_a_short_run_and_refuses_a_non_multiple_of_Ts():
+    from nanofb._inputs import InputError
+    from nanofb.validate import validate_design
+
+    d = _designed().with_gains(k_I=1e3)  # slow integral pole: tau ~ (k_c + k_x)/k_I = 0.1 s
+    res = validate_design(d, n_paths=3, t_end=0.06, progress=False)
+    tau = res.prediction.tau_slowest
+    assert 0.06 < 5 * tau and any("shorter than 5 tau" in n for n in res.notes)
+    with pytest.raises(InputError, match="multiple of Ts"):
+        validate_design(d, n_paths=3, t_end=0.1000005, progress=False)
