@@ -25,7 +25,7 @@ from typing import Any
 
 from .._params import Design, Spec, Uncertainty
 from ..validate import box_corners
-from ._screen import Candidate, Prediction, SearchBox, candidates, predict, search_box, slip_index
+from ._screen import Candidate, Prediction, SearchBox, candidates, predict, round_sig, search_box, slip_index
 
 __all__ = ["Limit", "LimitReport", "spec_limits", "screen"]
 
@@ -99,7 +99,7 @@ class LimitReport:
 def screen(design: Design, spec: Spec, box: SearchBox, *, coarse: bool = True) -> list[Prediction]:
     """Predictions of the (coarse) grid, best first (lowest score; ties: the larger ``Ts``)."""
     if coarse:
-        Ts = tuple(t for t in (spec.Ts_min * f for f in _COARSE_TS) if t <= max(box.Ts))
+        Ts = tuple(round_sig(t) for t in (spec.Ts_min * f for f in _COARSE_TS) if t <= max(box.Ts))
         grid = tuple(v for v in _COARSE_KX if box.k_x[0] <= v <= box.k_x[1]) + (box.k_x[1],)
         cands = [c for c in candidates(design, replace(box, Ts=Ts)) if c.k_x in grid]
     else:
