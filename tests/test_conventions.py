@@ -208,7 +208,8 @@ def test_validate_json_has_no_margin_or_travel():
     d = res.to_dict()
     assert "margin" not in d and "travel" not in d and d["corners"] == 0
     assert "nanofb validate d" in res.to_junit_xml()
-    assert "nanofb validate: d (VALIDATED; 0 uncertainty corners)" in res._repr_html_()
+    html = res._repr_html_()
+    assert "nanofb validate: d (VALIDATED against the spec" in html and "corner" not in html  # no box
 
 
 def test_design_toml_in_the_netcdf_provenance(tmp_path):
