@@ -32,3 +32,15 @@ def test_a_failing_search_is_shown_not_raised(tuner, monkeypatch):
     tuner.design_panel.button.click()  # the guarded callback reports it
     assert "no luck" in tuner.status.value and isinstance(tuner.last_error, ValueError)
     assert not tuner.design_panel.button.disabled
+
+
+def test_the_runs_use_a_designs_causal_estimator_by_default():
+    from pathlib import Path
+
+    from nanofb import load_design
+
+    d = load_design(Path(__file__).resolve().parents[1] / "examples" / "weak-noise-quiet-design.toml")
+    t = GainTuner(d, grid=RegionGrid(n=3), live_sim=False, sim_t_end=0.01, progress=False)
+    assert t.controller.value == "kalman"
+    assert GainTuner("paper-feedback", grid=RegionGrid(n=3), live_sim=False, sim_t_end=0.01,
+                     progress=False).controller.value == "analysis"

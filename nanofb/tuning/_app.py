@@ -52,7 +52,8 @@ class GainTuner:
     grid : RegionGrid, optional
         Axes of the region panel.
     controller : str, optional
-        Controller of the runs (default ``"analysis"``).
+        Controller of the runs (default: the design's ``controller.estimator`` when it chooses a
+        causal one, ``direct`` or ``kalman``; ``"analysis"`` for the paper's window filter).
     sim_t_end : float, optional
         Duration of the noise-free run [s] (default 0.3 s: the fast transient, and short enough
         to re-run on every change; a diverging path costs the simulator far more steps).
@@ -78,7 +79,7 @@ class GainTuner:
     """
 
     def __init__(self, design: Design | str = "paper-uncertain", *, grid: RegionGrid | None = None,
-                 controller: str = "analysis", sim_t_end: float = 0.3, live_sim: bool = True,
+                 controller: str | None = None, sim_t_end: float = 0.3, live_sim: bool = True,
                  ensemble_paths: int = 8, ensemble_t_end: float = 0.5, save_path: str = "tuned-design.toml",
                  progress: bool = True):
         import ipywidgets as w  # ipywidgets is slow to import and only needed in Jupyter
@@ -113,6 +114,8 @@ class GainTuner:
         self.box = {k: w.FloatText(value=v, description=f"{k} [{_UNITS[k]}]",
                                    style={"description_width": "90px"}, layout=w.Layout(width="200px"))
                     for k, v in box0.items()}
+        if controller is None:
+            controller = base.controller.estimator if base.controller.estimator != "paper" else "analysis"
         self.controller = w.Dropdown(options=list(CONTROLLERS), value=controller, description="controller")
         self.live = w.Checkbox(value=bool(live_sim), description="live noise-free run")
         self.run_button = w.Button(description="run noise-free", icon="play")
