@@ -85,3 +85,15 @@ def test_a_slow_controller_is_limited_by_Ts_min():
     p = d.plant
     assert lim.needed == pytest.approx(0.1 * p.F_f1 / ((2 * math.pi * p.F_f2 / p.a + p.k_c) * 3.0), rel=1e-12)
     assert spec_limits(d, Spec(Ts_min=0.9 * lim.needed)).feasible
+
+
+def test_a_robust_spec_is_limited_by_the_box_and_the_scaled_box_passes():
+    """A k_c mismatch multiplies the estimate's loop gain by about (Dk_c/k_c)(k_x/k_c): the paper's box
+    is too wide for the quiet plant's stiff designs; the box scaled by the computed factor is not."""
+    from nanofb.design._limits import _scaled
+
+    d = replace(PRESETS["weak-noise-quiet"], uncertainty=PRESETS["paper-uncertain"].uncertainty)
+    r = spec_limits(d)
+    lim = next(lim for lim in r.limits if lim.limited_by == "uncertainty")
+    assert not r.feasible and 0 < lim.needed < 1
+    assert spec_limits(_scaled(d, 0.9 * lim.needed)).feasible

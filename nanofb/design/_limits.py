@@ -145,6 +145,26 @@ def _corner_score(design: Design, cand: Candidate, spec: Spec) -> float:
     return max((predict(d, cand).score(spec, d) for d in box_corners(design, max_corners=8)), default=0.0)
 
 
+def _robust_best(design: Design, nominal: Design, spec: Spec,
+                 preds: list[Prediction]) -> tuple[Prediction, float]:
+    """Among the nominally feasible candidates, the one with the lowest worst-corner score.
+
+    Corners are evaluated for a spread of candidates (per estimator and feed-forward choice: the two
+    stiffest and the fastest-settling) to keep the analysis to seconds.
+    """
+    ok = [p for p in preds if p.score(spec, nominal) < 1.0]
+    picked: list[Prediction] = []
+    for est in {p.candidate.estimator for p in ok}:
+        for ff in (True, False):
+            group = [p for p in ok if p.candidate.estimator == est and p.candidate.feedforward == ff]
+            group_kx = sorted(group, key=lambda p: -p.candidate.k_x)[:2]
+            group_rho = sorted(group, key=lambda p: p.rho)[:1]
+            picked += [p for p in group_kx + group_rho if p not in picked]
+    scored = [(max(p.score(spec, nominal), _corner_score(design, p.candidate, spec)), p) for p in picked]
+    worst, best = min(scored, key=lambda sp: sp[0])
+    return best, worst
+
+
 def spec_limits(design: Design, spec: Spec | None = None) -> LimitReport:
     """Predict whether the spec can be met in the search box, and what limits it when not.
 
@@ -215,7 +235,7 @@ def spec_limits(design: Design, spec: Spec | None = None) -> LimitReport:
                             "no candidate of the search box has a stable sampled loop with a lattice orbit"))
     feasible = not limits
     if feasible and spec.is_robust(design):
-        worst = _corner_score(design, best.candidate, spec)
+        best, worst = _robust_best(design, nominal, spec, preds)
         if worst >= 1.0:
             lo, hi = 0.0, 1.0
             for _ in range(8):
@@ -224,9 +244,9 @@ def spec_limits(design: Design, spec: Spec | None = None) -> LimitReport:
                 lo, hi = (mid, hi) if ok else (lo, mid)
             feasible = False
             limits.append(Limit("robust", worst, 1.0, "1", "uncertainty", lo, "1",
-                                f"the best nominal design ({best.candidate.label()}) fails at a corner of "
-                                f"the uncertainty box (worst item ratio {worst:.3g}): limited by the "
-                                f"uncertainty box; needed: the box scaled by <= {lo:.3g}"))
-            score = max(score, worst)
+                                f"the most robust nominal design ({best.candidate.label()}) fails at a "
+                                f"corner of the uncertainty box (worst item ratio {worst:.3g}): limited by "
+                                f"the uncertainty box; needed: the box scaled by <= {lo:.3g}"))
+        score = max(best.score(spec, nominal), worst)
     return LimitReport(feasible=feasible, limits=tuple(limits), best=best.candidate, score=score,
                        predictions=tuple(preds), box=box)

@@ -174,6 +174,8 @@ def design_validate(design: Design, *, spec: Spec | None = None, seed: int = 0, 
     say("screening the search box by the sampled-loop analysis ...")
     limits = spec_limits(design, spec)
     preds = _refine(design.nominal(), spec, limits.box, list(limits.predictions))
+    if spec.is_robust(design) and limits.feasible:  # the candidate the corners were checked for first
+        preds = sorted(preds, key=lambda p: p.candidate != limits.best)
     say(f"{len(preds)} candidates analysed; predicted best: {preds[0].candidate.label()} "
         f"(worst item ratio {preds[0].score(spec, design.nominal()):.3g})")
     tried: list[dict[str, Any]] = []
