@@ -11,6 +11,12 @@ Where the paper is silent nanofb chooses, and says so here:
   ``nN s**-1/2``, a unit typo: ``D_xi`` has units of force**2 x time).
 * initial state x(0) = 0, v(0) = v*, xhat(0) = x(0).
 * ``Dv_1`` and ``Dphi`` are not given: 0.
+* ``weak-noise-quiet`` (not from the paper) is ``weak-noise`` with only ``D_eta`` lowered to
+  1e-12 nN**2 s (1 fN/sqrt(Hz)): the thermal force noise of the cantilever itself,
+  ``2 k_B T m omega_0 / Q`` with the preset's ``k_c = 1 N/m``, ``m = 5e-11 kg``
+  (``omega_0 = 1.41e5 rad/s``), ``T = 300 K`` and ``Q = 6e4`` (a cantilever in ultra-high
+  vacuum), is 0.98e-12 nN**2 s: the floor of a force measurement whose detector adds less. At
+  the presets' D_eta = 1e-4 no causal estimator meets the default spec (``nanofb.design.spec_limits``).
 * The controller sample period ``Ts`` is not given (the analysis is in continuous
   time): ``T/100`` = 1 ms, except ``weak-noise-fast`` (``T/2000``).
 * The open-loop sets carry the feedback gains of ``System parameters2`` so that
@@ -68,6 +74,13 @@ PRESETS["weak-noise-fast"] = replace(
     name="weak-noise-fast",
 )
 
+# ... and with the force measurement at the cantilever's own thermal noise floor (see above).
+PRESETS["weak-noise-quiet"] = replace(
+    PRESETS["weak-noise"],
+    plant=replace(PRESETS["weak-noise"].plant, D_eta=1e-12),
+    name="weak-noise-quiet",
+)
+
 
 def preset(name: str) -> Design:
     """Return a preset design by name (see :data:`PRESETS`); the one lookup of a preset name.
@@ -92,6 +105,9 @@ PRESET_NOTES: dict[str, str] = {
                   "hold by the default margin 10",
     "weak-noise-fast": "weak-noise sampled at Ts = T/2000, so that sampled_lattice_feedforward "
                        "holds too: the regime of the paper's continuous-time linear analysis",
+    "weak-noise-quiet": "weak-noise with only D_eta lowered to 1e-12 nN**2*s (1 fN/sqrt(Hz)), the thermal "
+                        "force noise 2 k_B T m omega_0/Q of this cantilever (1 N/m, 5e-11 kg) at 300 K and "
+                        "Q = 6e4 in ultra-high vacuum: the floor of a lateral-force measurement",
 }
 
 #: The unit each key is written in by :func:`example_toml` (the README's design-file units). Each
@@ -101,7 +117,11 @@ FILE_UNITS: dict[str, str] = {
     "D_xi": "nN**2*s", "D_eta": "nN**2*s", "sqrt_D_xi": "nN*s**0.5", "sqrt_D_eta": "nN*s**0.5",
     "v_star": "nm/s", "k_x": "N/m", "k_I": "N/(m*s)", "T": "s", "Ts": "s", "gamma_ft": "1/s",
     "Dk_c": "N/m", "DF_f0": "nN", "DF_f1": "nN", "DF_f2": "nN", "Dv_1": "nm/s", "Da": "nm", "Dphi": "rad",
-    "x0": "nm", "v0": "nm/s", "dxhat0": "nm",
+    "x0": "nm", "v0": "nm/s", "dxhat0": "nm", "lowpass_tau": "s", "kalman_design_phase": "rad",
+    "kalman_disturbance": "nN**2/s", "sigma_x_max": "nm", "mean_error_max": "nm", "Ts_min": "s",
+    "stick_slip_threshold": "1",
+    **{f"{k}_{e}": u for k, u in (("k_x", "N/m"), ("k_I", "N/(m*s)"), ("T", "s"), ("gamma_ft", "1/s"))
+       for e in ("min", "max")},
 }
 
 
@@ -150,8 +170,13 @@ def example_toml(design: Design, *, description: str | None = None) -> str:
     lines += [_noise_line("D_xi", p.D_xi), _noise_line("D_eta", p.D_eta)]
     lines += ["", "[motion]", f'v_star = "{_number(design.motion.v_star)} {FILE_UNITS["v_star"]}"']
     lines += ["", "[controller]"]
-    lines += [f'{k} = "{_number(v)} {FILE_UNITS[k]}"' for k, v in asdict(design.controller).items()
-              if v is not None]
+    c = design.controller
+    lines += [f'{k} = "{_number(v)} {FILE_UNITS[k]}"' for k, v in c.gains().items()]
+    if c.estimator != "paper" or not c.feedforward:
+        lines += [f"estimator = {json.dumps(c.estimator)}", f"feedforward = {str(c.feedforward).lower()}"]
+    options = ("lowpass_tau", "kalman_design_phase", "kalman_disturbance")
+    lines += [f'{k} = "{_number(getattr(c, k))} {FILE_UNITS[k]}"'
+              for k in options if getattr(c, k) is not None]
     if design.controller.Ts is None:
         Ts = _number(design.controller.sample_period)
         lines.append(f'# Ts = "{Ts} s"   # sample period; default T/100')
@@ -159,6 +184,18 @@ def example_toml(design: Design, *, description: str | None = None) -> str:
         lines += ["", "[uncertainty]",
                   "# true plant = nominal + these signed offsets; the robust analysis uses |D|"]
         lines += [f'{k} = "{_number(v)} {FILE_UNITS[k]}"' for k, v in asdict(design.uncertainty).items()]
+    if design.spec is not None:
+        lines += ["", "[spec]",
+                  "# what the design must achieve (README, \"Design files\"); absent keys: defaults"]
+        for k, v in asdict(design.spec).items():
+            if isinstance(v, str):
+                lines.append(f"{k} = {json.dumps(v)}")
+            elif isinstance(v, bool):
+                lines.append(f"{k} = {str(v).lower()}")
+            elif k == "stick_slip_threshold":
+                lines.append(f"{k} = {_number(v)}")
+            elif v is not None:
+                lines.append(f'{k} = "{_number(v)} {FILE_UNITS[k]}"')
     lines += ["", "[initial]"]
     for k, v in asdict(design.initial).items():
         if v is None:
