@@ -7,6 +7,7 @@ its row, and bad input must exit 2 with one line.
 
 import json
 import re
+from pathlib import Path
 
 import pytest
 
@@ -127,3 +128,144 @@ def test_validate_explains_hot_tip_divergence():
     from nanofb.analysis import settled_loop_map
 
     assert f"grows by {settled_loop_map(d).spectral_radius:.3g} per sample" in c.description
+
+
+# --- the per-regime verdicts, the noise sweep, the estimator and the conclusions (issue 12) --------------
+
+
+def _quick_runner(seed=3):
+    from nanofb.validate import Runner, RunSettings
+
+    return Runner(RunSettings.for_mode(quick=True, seed=seed, progress=False))
+
+
+def test_every_trajectory_claim_is_decided_somewhere(repro):
+    from nanofb.report._regimes import REGIMES, TRAJECTORY_CLAIMS
+
+    text = repro.report.read_text()
+    assert "## The paper's trajectory claims, decided per noise regime" in text
+    rows = repro.extra["regimes"]
+    assert [r.claim.key for r in rows] == list(TRAJECTORY_CLAIMS)
+    numbers = repro.extra["regime_numbers"]
+    for row in rows:
+        assert [c.regime for c in row.cells] == list(REGIMES)
+        assert row.decided, row.claim.key  # never "not checkable" in every regime
+        for c in row.cells:
+            if c.verdict == "not checkable":  # only where the noise floor shown makes it undecidable
+                slips = numbers[c.regime]["slip"]
+                assert any(s is not None and s.present is None for s in slips.values())
+                assert "undecidable" in c.computed and "noise floor" in c.computed
+    # noise-free runs are deterministic: the criterion always decides there
+    assert all(s.noise_floor == 0.0 for s in numbers["noise-free"]["slip"].values() if s is not None)
+
+
+def test_regime_numbers_are_the_librarys(repro):
+    from nanofb.report._regimes import index_text, regime_design, regime_run_size
+    from nanofb.validate import stick_slip
+
+    runner = _quick_runner()
+    sticky = PRESETS["paper-open-loop-stickslip"]
+    size = regime_run_size("noise-free", runner.settings, "sticky")
+    res = runner.run(regime_design(sticky, "noise-free"), "open-loop", **size)
+    st = stick_slip(res, sticky)
+    assert repro.extra["regime_numbers"]["noise-free"]["slip"]["sticky"] == st
+    row = next(r for r in repro.extra["regimes"] if r.claim.key == "open_loop_stickslip")
+    assert row.cell("noise-free").computed == index_text(st)
+    assert f"**{row.cell('noise-free').verdict}**: {index_text(st)}" in repro.report.read_text()
+
+
+def test_noise_sweep_cells_are_the_simulators(repro):
+    from nanofb.report._noise_section import NOISE_PLAN_QUICK, effective_noise, figure_verdicts
+    from nanofb.sim import simulate
+    from nanofb.sweep import with_value
+    from nanofb.validate import STICK_SLIP_THRESHOLD, stick_slip
+
+    noise = repro.extra["noise"]
+    for name, cells in noise["cells"].items():
+        assert [c["D_xi"] for c in cells] == list(getattr(NOISE_PLAN_QUICK, name))
+        for c in cells:  # each flag follows from its index and floor by the criterion
+            undecided = 3 * c["noise_floor"] >= STICK_SLIP_THRESHOLD
+            assert c["flag"] == (-1 if undecided else int(c["index"] > STICK_SLIP_THRESHOLD))
+    flags = {k: {float(d): f for d, f in v.items()} for k, v in noise["flags"].items()}
+    verdicts = figure_verdicts(flags["smooth"], flags["sticky"])
+    assert noise["verdicts"] == {str(k): v for k, v in verdicts.items()}
+    eff = effective_noise({d: v for d, v in verdicts.items() if d > 0})
+    assert noise["effective"] == eff
+    if eff["below"] is not None and eff["above"] is not None:
+        assert f"{eff['below']:.3g} nN^2 s" in noise["statement"]
+        assert noise["statement"] in repro.report.read_text()
+    # one cell against a direct simulation with the same settings (common seed)
+    cell = noise["cells"]["sticky"][0]
+    t_end, window = NOISE_PLAN_QUICK.size("sticky")
+    d = with_value(PRESETS["paper-open-loop-stickslip"], "plant.D_xi", cell["D_xi"])
+    res = simulate(d, controller="open-loop", n_paths=NOISE_PLAN_QUICK.n_paths, t_end=t_end, seed=3,
+                   progress=False)
+    assert cell["index"] == stick_slip(res, d, window=window).index
+
+
+def test_estimator_prediction_against_measurement(repro):
+    from nanofb.report._estimator_section import explained
+    from nanofb.report._regimes import regime_design, regime_run_size
+    from nanofb.validate import measure_paper_loop, paper_estimator_bias
+
+    fb = PRESETS["paper-feedback"]
+    est = repro.extra["estimator"]
+    pred = paper_estimator_bias(fb)
+    assert est["prediction"] == pred.to_dict()
+    runner = _quick_runner()
+    d = regime_design(fb, "noise-free")
+    res = runner.run(d, "paper", **regime_run_size("noise-free", runner.settings, "feedback"))
+    rows = [r for r in est["rows"] if r["run"] == "noise-free"]
+    assert [r["window"] for r in rows] == [(2.0, 4.0), (4.0, 8.0), (16.0, 20.0)]
+    for r in rows:
+        m = measure_paper_loop(res, d, window=r["window"])
+        assert r["measured_nm"] == m.mean_error_nm and r["predicted_nm"] == pred.mean_error(*r["window"])
+        assert r["agrees"] == explained(r["measured_nm"], r["se_nm"], r["predicted_nm"], r["tolerance_nm"])
+        # the mechanism predicts the deterministic simulation within its own bound, far from the DC-gain value
+        assert abs(m.mean_error_nm - r["predicted_nm"]) <= pred.tolerance_nm
+        assert m.lowest_root_fraction == 1.0
+    assert abs(rows[0]["measured_nm"] - pred.bias_dc_only_nm) > pred.tolerance_nm
+    slips = est["slips"]  # the first slip is the release; no slip exceeds the pinned-tip bound
+    assert abs(slips["first_time_s"] - pred.release_time) <= 0.1
+    assert slips["largest_nm"] <= pred.slip_big_nm
+    assert "![paper estimator](paper_estimator.png)" in repro.report.read_text()
+
+
+def test_conclusions_come_first_numbered_with_links(repro):
+    text = repro.report.read_text()
+    assert 1 <= len(repro.conclusions) <= 10
+    body = text.split("## Conclusions", 1)[1]
+    assert text.index("## Conclusions") < text.index("## The paper's numbers against nanofb's")
+    for i, (sentence, anchor) in enumerate(repro.conclusions, 1):
+        assert f"{i}. {sentence} [(section)](#{anchor})" in body
+        assert f'<a id="{anchor}"></a>' in text, anchor
+
+
+def test_reproduce_bad_design_file_exits_2(capsys, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[plant]\nk_c = 1\n")
+    out = str(tmp_path / "r")
+    assert main(["reproduce", "--quick", "--design", str(bad), "--out", out, "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and err.startswith("nanofb reproduce: error:")
+    assert not (tmp_path / "r" / "report.md").exists()
+
+
+def test_works_section_from_a_design_file(tmp_path):
+    from nanofb import load_design
+    from nanofb.report._works_section import works_section
+    from nanofb.validate import Runner, RunSettings, validate_design
+
+    runner = Runner(RunSettings(n_paths=3, t_end=1.0, seed=1, progress=False))
+    figures = {}
+    md, numbers = works_section(Path("examples/weak-noise.toml"), runner, tmp_path, figures)
+    design = load_design("examples/weak-noise.toml")
+    assert numbers["design"] == design.name and numbers["check"] == check_design(design).to_dict()
+    val = validate_design(design, controller=numbers["estimator"], n_paths=3, t_end=1.0, seed=1,
+                          corners=False, progress=False)
+    assert numbers["validate_all_passed"] == val.all_passed
+    assert [c["name"] for c in numbers["validate"]] == [c.name for c in val.check.conditions]
+    assert figures["works"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and "](works.png)" in md
+    assert len(numbers["runs"]) == 4  # the design and the paper's, on its plant and at the paper's noise
+    none_md, none_numbers = works_section(None, runner, tmp_path, {})
+    assert none_numbers == {"design": None} and "No design file" in none_md

@@ -14,7 +14,7 @@ if TYPE_CHECKING:
 
     from ..sim import SimResult
 
-__all__ = ["open_loop_figure", "feedback_figure", "save"]
+__all__ = ["open_loop_figure", "feedback_figure", "regime_figure", "save"]
 
 _COLORS = {"open-loop": "tab:green", "paper": "tab:blue", "analysis": "tab:orange", "ideal": "tab:purple"}
 
@@ -135,10 +135,132 @@ def feedback_figure(nominal: dict[str, Any], uncertain: dict[str, Any], v_star: 
     return fig
 
 
+#: Curve styles of the regime figures, after the paper's: the ideal trajectory red with plus signs, the
+#: open loop (or F_f2 = 0.25 nN) green with triangles, the feedback (or F_f2 = 15 nN) blue solid;
+#: the idealized estimators dashed and dotted, drawn thinner and on top so that none hides another.
+_STYLES = {
+    "F_f2 = 0.25 nN": {"color": "tab:green", "ls": "--", "marker": "^", "lw": 1.4, "zorder": 4},
+    "F_f2 = 15 nN": {"color": "tab:blue", "ls": "-", "marker": None, "lw": 1.0, "zorder": 3},
+    "open-loop": {"color": "tab:green", "ls": "--", "marker": "^", "lw": 1.2, "zorder": 4},
+    "paper": {"color": "tab:blue", "ls": "-", "marker": None, "lw": 1.2, "zorder": 5},
+    "analysis": {"color": "tab:orange", "ls": "--", "marker": None, "lw": 0.9, "zorder": 3},
+    "ideal": {"color": "tab:purple", "ls": ":", "marker": None, "lw": 1.3, "zorder": 2},
+    "this design": {"color": "black", "ls": "-", "marker": None, "lw": 1.2, "zorder": 5},
+    "paper's design": {"color": "tab:blue", "ls": "--", "marker": "s", "lw": 1.1, "zorder": 4},
+}
+_NAMES = {"open-loop": "open loop u = v* t", "paper": "paper estimator",
+          "analysis": "analysis estimator", "ideal": "ideal estimator (xhat = x)"}
+_ROWS = {"x": "position x [nm]", "v_avg": "velocity [nm/s]\n(output-interval mean)",
+         "F_p": "pushing force F_p [nN]", "err": "x - x* [nm]"}
+
+
+def _running_mean(t: np.ndarray, y: np.ndarray, width: float) -> np.ndarray:
+    """Centred running mean of ``y`` over ``width`` [s] (uniform output grid)."""
+    n = max(1, int(round(width / (t[1] - t[0])))) if t.size > 1 else 1
+    if n <= 1 or n >= y.size:
+        return y
+    c = np.cumsum(np.insert(y, 0, 0.0))
+    inner = (c[n:] - c[:-n]) / n
+    pad = n // 2
+    return np.concatenate([np.full(pad, inner[0]), inner, np.full(y.size - inner.size - pad, inner[-1])])
+
+
+def _curve(ax: Any, t: np.ndarray, y: np.ndarray, style: dict[str, Any], label: str | None,
+           smooth: float | None = None) -> None:
+    """One curve in its style; with ``smooth`` [s], thin and faint, under its running mean drawn bold."""
+    marker = style["marker"]
+    every = max(1, t.size // 14)
+    kw = {"color": style["color"], "zorder": style["zorder"]}
+    if smooth:  # the faint raw means all lie below every bold curve
+        ax.plot(t, y, lw=0.4, alpha=0.25, color=style["color"], zorder=1)
+        y = _running_mean(t, y, smooth)
+    # smoothed curves coincide statistically: the lower a curve lies, the wider it is drawn (a halo)
+    lw = 1.0 + 0.9 * (6 - style["zorder"]) if smooth else style["lw"]
+    ax.plot(t, y, ls=style["ls"], lw=lw, marker=marker,
+            markevery=(every // 2, every) if marker else None, ms=5, mfc="none", label=label, **kw)
+
+
+def regime_figure(columns: dict[str, dict[str, Any]], v_star: float, *,
+                  rows: tuple[str, ...] = ("x", "v_avg", "F_p"), title: str = "",
+                  smooth: dict[str, float] | None = None) -> Any:
+    """The paper's trajectory layout (rows: position, velocity, pushing force) once per noise regime.
+
+    Parameters
+    ----------
+    columns : dict
+        Column title (a regime) -> {curve label -> SimResult}; labels of :data:`_STYLES` get the
+        paper's styles. Ensembles without a surviving path appear in the legend only.
+    v_star : float
+        Desired velocity [nm/s] (the ideal trajectory, red with plus signs).
+    rows : tuple of str
+        ``x``, ``v_avg``, ``F_p`` or ``err`` (``x - x*``), top to bottom.
+    title : str
+    smooth : dict or None
+        Column -> width [s] of a running mean drawn bold over the faint ensemble mean (for columns
+        where thermal jitter would hide one curve behind another; the title says so).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib.pyplot as plt  # matplotlib is slow to import: only when drawing
+
+    nc = len(columns)
+    fig, axes = plt.subplots(len(rows), nc, figsize=(4.6 * nc, 2.7 * len(rows) + (0.8 if len(rows) == 1 else 0.0)), sharex="col", squeeze=False)
+    for j, (col, runs) in enumerate(columns.items()):
+        t_ref = None
+        drawn: dict[str, np.ndarray] = {}
+        for label, res in runs.items():
+            style = _STYLES.get(label, {"color": None, "ls": "-", "marker": None, "lw": 1.0, "zorder": 2})
+            if res.n_ok < 1:
+                axes[0, j].plot([], [], color=style["color"], ls=style["ls"],
+                                label=f"{_NAMES.get(label, label)}: every path stopped")
+                continue
+            t = res.ds["time"].values
+            t_ref = t if t_ref is None or t[-1] > t_ref[-1] else t_ref
+            name = _label(_NAMES.get(label, label), res)
+            xm = _ok_mean(res, "x")
+            same = [k for k, v in drawn.items() if v.shape == xm.shape and np.array_equal(v, xm)]
+            if same:  # identical runs lie on top of each other: say so rather than hide one silently
+                name += f" (same run as {same[0]})"
+            drawn[label] = xm
+            for i, row in enumerate(rows):
+                y = (xm - v_star * t) if row == "err" else _ok_mean(res, row)
+                _curve(axes[i, j], t, y, style, name if i == 0 else None, (smooth or {}).get(col))
+        if t_ref is not None:
+            ideal = {"x": v_star * t_ref, "v_avg": np.full_like(t_ref, v_star), "err": np.zeros_like(t_ref)}
+            for i, row in enumerate(rows):
+                if row in ideal:
+                    _ideal(axes[i, j], t_ref, ideal[row])
+        n = max((int(r.ds.attrs["n_paths"]) for r in runs.values()), default=0)
+        width = (smooth or {}).get(col)
+        note = f";\nbold: running mean over {width:.3g} s" if width else ""
+        axes[0, j].set_title(f"{col} ({n} paths, means{note})", fontsize=10)
+        axes[-1, j].set_xlabel("time t [s]")
+        for i, row in enumerate(rows):
+            ax = axes[i, j]
+            ax.grid(alpha=0.3)
+            if row == "v_avg":
+                ax.set_yscale("symlog", linthresh=10.0)
+            if j == 0:
+                ax.set_ylabel(_ROWS[row], fontsize=9)
+        handles: dict[str, Any] = {}
+        for ax in axes[:, j]:
+            for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+                handles.setdefault(lab, h)
+        axes[-1, j].legend(handles.values(), handles.keys(), fontsize=7, loc="upper center",
+                           bbox_to_anchor=(0.5, -0.28 if len(rows) > 1 else -0.5), ncol=1,
+                           frameon=False)
+    if title:
+        fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    return fig
+
+
 def save(fig: Figure, path: Path) -> Path:
     """Save a figure as PNG (dpi 110) and close it."""
     import matplotlib.pyplot as plt  # matplotlib is slow to import: only when drawing
 
-    atomic_savefig(fig, path, dpi=110)
+    atomic_savefig(fig, path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path

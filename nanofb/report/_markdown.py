@@ -12,7 +12,7 @@ if TYPE_CHECKING:
     from ..validate import RunSettings
     from ._reproduce import Reproduction  # _reproduce imports this module
 
-__all__ = ["write_report", "md_table"]
+__all__ = ["write_report", "md_table", "check_md"]
 
 
 def md_table(head: list[str], rows: list[list[str]]) -> str:
@@ -29,7 +29,8 @@ def _number_of(source: str) -> str:
     return f" ({number})" if number else ""
 
 
-def _check_md(res: CheckResult) -> str:
+def check_md(res: CheckResult) -> str:
+    """The conditions of a ``check`` as a Markdown table, with the count of failures."""
     rows = []
     for c in res.conditions:
         lhs, rhs, unit = c.shown
@@ -52,51 +53,56 @@ def _check_md(res: CheckResult) -> str:
     )
 
 
-def write_report(result: Reproduction, settings: RunSettings, analysis_md: str, weak_md: str) -> None:
-    """Write ``result.report`` from a :class:`~nanofb.report.Reproduction`."""
+def conclusion_lines(conclusions: list[tuple[str, str]]) -> list[str]:
+    """Numbered conclusions, each with a link to its section (``(text, anchor)`` pairs)."""
+    if len(conclusions) > 10:
+        raise ValueError(f"at most ten conclusions, got {len(conclusions)}")
+    return [f"{i}. {text} [(section)](#{anchor})" for i, (text, anchor) in enumerate(conclusions, 1)]
+
+
+def write_report(result: Reproduction, settings: RunSettings, sections: dict[str, str]) -> None:
+    """Write ``result.report`` from a :class:`~nanofb.report.Reproduction`.
+
+    ``sections`` holds the Markdown of ``regimes``, ``noise``, ``estimator``, ``works``,
+    ``analysis``, ``weak`` and ``sampled``, placed in that order around the tables written here.
+    """
     s = settings
     lines: list[str] = [
         "# nanofb reproduction of Zhang et al., *Suppressing nano-scale stick-slip motion by feedback*",
         "",
+        "The paper proposes a feedback that makes the tip of an atomic force microscope slide at a constant "
+        "velocity over a crystal lattice instead of sticking and slipping. nanofb re-derives its analysis "
+        "and re-simulates its model; every number below is computed by nanofb from the paper's equations "
+        "(symbolic derivation) or from its nonlinear simulator, and the paper's quoted values appear only "
+        "in the 'paper says' column.",
+        "",
     ]
     mode = (
-        "**QUICK MODE**: fewer paths and shorter runs than the paper; statistics are rough. "
+        "**QUICK MODE**: fewer paths, shorter runs and fewer sweep cells; statistics are rough. "
         if result.quick
         else ""
     )
     interval = f"{s.save_every:g} s" if s.save_every else "a few ms (see Runs)"
     lines += [
-        f"{mode}Ensembles: {s.n_paths} paths x {s.t_end:g} s per run, seed {s.seed}, output every "
-        f"{interval}. Every number below is computed by nanofb from the paper's equations "
-        "(symbolic derivation) or from its nonlinear simulator; the paper's quoted values appear only "
-        "in the 'paper says' column.",
+        f"{mode}Ensembles at the paper's noise: {s.n_paths} paths x {s.t_end:g} s per run, seed {s.seed}, "
+        f"output every {interval}; the other regimes' sizes are stated where they are used.",
         "",
+        '<a id="conclusions"></a>',
         "## Conclusions",
         "",
     ]
-    lines += [f"- {c}" for c in result.conclusions]
-    lines += ["", "## The paper's numbers against nanofb's", ""]
+    lines += conclusion_lines(result.conclusions)
+    lines += ["", '<a id="claims"></a>', "## The paper's numbers against nanofb's", "",
+              "Claims about trajectories are decided here at the paper's noise; the "
+              "[next section](#regimes) decides them in each regime.", ""]
     rows = [
         [r.claim.statement, f"`{r.claim.source}`{_number_of(r.claim.source)}", r.quoted, r.computed,
          f"**{r.verdict}**", r.why]
         for r in result.rows
     ]
     lines.append(md_table(["claim", "where", "paper says", "nanofb computes", "verdict", "why / how"], rows))
-    lines += [
-        "",
-        "## Open loop (`Plot of the motion of the sample pushed by constant control`)",
-        "",
-        "![open loop](open_loop.png)",
-        "",
-        "## Feedback vs open loop (`Plot of the motion of the sample pushed by feedback control`)",
-        "",
-        "Three realizations of the estimator run side by side: `paper` (the causal sampled-data window "
-        "filter and position estimate of the paper), `analysis` (the paper's analysis assumption, "
-        "`xhat - x` decays as exp(-gamma_ft t)) and `ideal` (`xhat = x`). The gap between them is a result.",
-        "",
-        "![feedback](feedback.png)",
-        "",
-    ]
+    lines += ["", sections["regimes"], "", sections["noise"], "", sections["estimator"], "",
+              sections["works"], "", '<a id="paper-noise"></a>', "## Statistics at the paper's noise", ""]
     stat_rows = []
     for label, stats in (
         ("nominal", result.extra["stationary"]),
@@ -151,10 +157,11 @@ def write_report(result: Reproduction, settings: RunSettings, analysis_md: str, 
         ),
         "",
     ]
-    lines += ["## `nanofb check` of the paper's designs", ""]
+    lines += ['<a id="check"></a>', "## `nanofb check` of the paper's designs", ""]
     for name, res in result.checks.items():
-        lines += [f"### {name}", "", _check_md(res), ""]
-    lines += [analysis_md, "", weak_md, "", "## Runs", ""]
+        lines += [f"### {name}", "", check_md(res), ""]
+    lines += [sections["analysis"], "", sections["weak"], "", sections["sampled"], "",
+              '<a id="runs"></a>', "## Runs", ""]
     run_rows = [
         [
             r["design"],

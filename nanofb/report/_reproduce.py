@@ -16,9 +16,22 @@ from ..sim import MIN_STATIONARY_PATHS, SimResult
 from ..validate import STICK_SLIP_THRESHOLD, Runner, RunSettings, StickSlip, linear_prediction, stick_slip
 from . import _figures
 from ._claims import PAPER_CLAIMS, Claim
+from ._conclusions import conclusions as make_conclusions
+from ._estimator_section import estimator_section
 from ._markdown import write_report
-from ._sampled_section import HOT_TIP_GAINS, sampled_data_section
+from ._noise_section import NOISE_PLAN, NOISE_PLAN_QUICK, noise_section, regime_point
+from ._regimes import (
+    REGIMES,
+    decide_regimes,
+    regime_design,
+    regimes_markdown,
+    slip_verdict,
+    suppression_verdict,
+    tracking_verdict,
+)
+from ._sampled_section import sampled_data_section
 from ._sections import ESTIMATORS, analysis_section, weak_noise_section
+from ._works_section import DEFAULT_DESIGN_FILE, works_section
 
 __all__ = ["Row", "Reproduction", "reproduce", "ESTIMATORS", "printed_match"]
 
@@ -43,7 +56,7 @@ class Reproduction:
     figures: dict[str, Path]
     checks: dict[str, CheckResult]
     runs: list[dict[str, Any]]
-    conclusions: list[str]
+    conclusions: list[tuple[str, str]]
     wall_time_s: float
     quick: bool
     extra: dict[str, Any] = field(default_factory=dict)
@@ -88,23 +101,29 @@ def reproduce(
     progress: bool = True,
     settings: RunSettings | None = None,
     force: bool = False,
+    design_file: str | Path | None = None,
 ) -> Reproduction:
     """Reproduce the paper on its built-in presets and write ``out/report.md`` with PNG figures.
 
     Parameters
     ----------
     out : str or Path
-        Output folder (created).
+        Output folder (created). The noise sweep's cells are stored in ``out/noise-sweep`` and reused
+        by a rerun with the same settings.
     quick : bool
-        Fewer paths and shorter runs (the report says so).
+        Fewer paths, shorter runs and fewer sweep cells (the report says so).
     seed : int
         Seed of every ensemble.
     progress : bool
         Show progress bars.
     settings : RunSettings or None
-        Ensemble sizes; overrides ``quick``, ``seed``, ``progress`` and ``force``.
+        Ensemble sizes; overrides ``quick``, ``seed``, ``progress`` and ``force`` (``quick`` still
+        selects the sweep's cells).
     force : bool
         Run even when the cost pre-flight finds the runs absurdly long or large.
+    design_file : str, Path or None
+        Design file of the "What works" section; default :data:`DEFAULT_DESIGN_FILE` where it
+        exists (the section says when there is none).
 
     Returns
     -------
@@ -116,11 +135,15 @@ def reproduce(
         The planned runs together exceed the pre-flight limits (unless forced).
     OutputPathError
         ``out`` is a file, lies below a file, or cannot be created or written.
+    DesignError
+        ``design_file`` cannot be read as a design.
     """
     t_start = time.perf_counter()
     out = output_dir(out)
     if settings is None:
         settings = RunSettings.for_mode(quick=quick, seed=seed, progress=progress, force=force)
+    if design_file is None and DEFAULT_DESIGN_FILE.is_file():
+        design_file = DEFAULT_DESIGN_FILE
     runner = Runner(settings)
     fb, unc = PRESETS["paper-feedback"], PRESETS["paper-uncertain"]
     smooth, sticky = PRESETS["paper-open-loop-smooth"], PRESETS["paper-open-loop-stickslip"]
@@ -130,7 +153,7 @@ def reproduce(
     checks = {d.name: check_design(d) for d in (fb, unc, PRESETS["weak-noise"], PRESETS["weak-noise-fast"])}
     v_star = fb.motion.v_star
 
-    # --- simulations -------------------------------------------------------------------
+    # --- simulations at the paper's noise ----------------------------------------------
     open_runs = {
         "F_f2 = 0.25 nN": runner.run(smooth, "open-loop"),
         "F_f2 = 15 nN": runner.run(sticky, "open-loop"),
@@ -140,14 +163,30 @@ def reproduce(
     for est in ESTIMATORS:
         nominal[est] = runner.run(fb, est)
         uncertain[est] = runner.run(unc, est)
+    paper_runs = {"smooth": open_runs["F_f2 = 0.25 nN"], "sticky": open_runs["F_f2 = 15 nN"],
+                  **{f"fb_{e}": nominal[e] for e in ESTIMATORS}, "unc_paper": uncertain["paper"]}
+    designs = {"smooth": smooth, "sticky": sticky, "feedback": fb, "uncertain": unc}
+    regime_rows, regime_numbers = decide_regimes(runner, designs, paper_runs)
 
-    figures = {
-        "open_loop": _figures.save(_figures.open_loop_figure(open_runs, v_star), out / "open_loop.png"),
-        "feedback": _figures.save(_figures.feedback_figure(nominal, uncertain, v_star), out / "feedback.png"),
-    }
+    figures = _regime_figures(regime_numbers, out, v_star)
     analysis_md, analysis_extra = analysis_section(fb, unc, out, figures)
     weak_md, weak_extra = weak_noise_section(weak, runner)
     sampled_md, sampled_extra = sampled_data_section(fb, runner)
+    extra_points = {  # the regime runs as points of the noise table
+        name: {d.plant.D_xi: regime_point(regime_numbers[r]["slip"][key], regime_numbers[r]["n_paths"],
+                                          f"{r} run")
+               for r, d in (("weak noise", regime_design(src, "weak noise")), ("paper noise", src))}
+        for name, key, src in (("smooth", "smooth", smooth), ("sticky", "sticky", sticky),
+                               ("paper", "fb_paper", fb))
+    }
+    noise_md, noise_extra = noise_section(designs, extra_points, NOISE_PLAN_QUICK if quick else NOISE_PLAN,
+                                          seed=settings.seed, store=out / "noise-sweep",
+                                          paper_D_xi=fb.plant.D_xi)
+    est_runs = {r: (regime_design(fb, r), regime_numbers[r]["runs"]["fb_paper"]) for r in REGIMES}
+    est_runs.update({d.name: (d, runner.run(d, "paper")) for d in weak})
+    est_md, est_extra = estimator_section(fb, est_runs, out, figures)
+    works_md, works_extra = works_section(None if design_file is None else Path(design_file), runner, out,
+                                          figures)
 
     slip = {
         "open_smooth": _slip(open_runs["F_f2 = 0.25 nN"], smooth),
@@ -158,7 +197,10 @@ def reproduce(
     stats = {k: v.stationary() for k, v in nominal.items() if v.n_ok >= MIN_STATIONARY_PATHS}
     stats_unc = {k: v.stationary() for k, v in uncertain.items() if v.n_ok >= MIN_STATIONARY_PATHS}
     rows = _rows(fb, unc, checks, slip, stats, stats_unc, settings)
-    conclusions = _conclusions(rows, checks, slip, weak_extra) + _sampled_conclusions(sampled_extra)
+    conclusions = make_conclusions(rows=rows, regimes=regime_rows, regime_numbers=regime_numbers,
+                                   checks=checks, weak=weak_extra, sampled=sampled_extra, noise=noise_extra,
+                                   estimator=est_extra, works=works_extra)
+    regime_summary = {r: {k: v for k, v in n.items() if k != "runs"} for r, n in regime_numbers.items()}
     result = Reproduction(
         out=out,
         rows=rows,
@@ -175,10 +217,41 @@ def reproduce(
             "analysis": analysis_extra,
             "weak_noise": weak_extra,
             "sampled_data": sampled_extra,
+            "regimes": regime_rows,
+            "regime_numbers": regime_summary,
+            "noise": noise_extra,
+            "estimator": est_extra,
+            "works": works_extra,
         },
     )
-    write_report(result, settings, analysis_md, weak_md + "\n\n" + sampled_md)
+    write_report(result, settings, {"regimes": regimes_markdown(regime_rows, regime_numbers),
+                                    "noise": noise_md, "estimator": est_md, "works": works_md,
+                                    "analysis": analysis_md, "weak": weak_md, "sampled": sampled_md})
     return result
+
+
+def _regime_figures(numbers: dict[str, Any], out: Path, v_star: float) -> dict[str, Path]:
+    """The paper's open-loop and feedback figures, one column per noise regime."""
+    cols_open = {r: {"F_f2 = 0.25 nN": n["runs"]["smooth"], "F_f2 = 15 nN": n["runs"]["sticky"]}
+                 for r, n in numbers.items()}
+    cols_fb = {r: {"open-loop": n["runs"]["sticky"], **{e: n["runs"][f"fb_{e}"] for e in ESTIMATORS}}
+               for r, n in numbers.items()}
+    cols_unc = {r: {"paper": n["runs"]["unc_paper"]} for r, n in numbers.items()}
+    period = {"smooth": {"paper noise": PRESETS["paper-feedback"].plant.a / v_star}}  # one lattice period
+    return {
+        "open_loop": _figures.save(_figures.regime_figure(
+            cols_open, v_star, title="Open loop u = v* t: F_f2 = 0.25 nN and 15 nN", **period),
+            out / "open_loop.png"),
+        "feedback": _figures.save(_figures.regime_figure(
+            cols_fb, v_star, rows=("x", "v_avg", "F_p", "err"),
+            title="Feedback (three estimator realizations) against the open loop, F_f2 = 15 nN", **period),
+            out / "feedback.png"),
+        "feedback_uncertain": _figures.save(_figures.regime_figure(
+            cols_unc, v_star, rows=("err",), title="Feedback with the paper's uncertainties (`paper` "
+                                                   "estimator)",
+            **period),
+            out / "feedback_uncertain.png"),
+    }
 
 
 def _slip(res: SimResult, design: Design) -> StickSlip | None:
@@ -194,10 +267,6 @@ def _index(st: StickSlip | None) -> str:
     return f"index {st.index:.3g}"
 
 
-def _absent(st: StickSlip | None) -> bool | None:
-    return None if st is None or st.present is None else not st.present
-
-
 def _rows(fb, unc, checks, slip, stats, stats_unc, settings) -> list[Row]:
     lin = linear_prediction(fb)
     c_fb, c_unc = _cond_rows(checks[fb.name]), _cond_rows(checks[unc.name])
@@ -210,6 +279,10 @@ def _rows(fb, unc, checks, slip, stats, stats_unc, settings) -> list[Row]:
         quoted = _g(cl.quoted, cl.unit) if cl.quoted is not None else cl.statement
         verdict = "not checkable" if ok is None else ("reproduced" if ok else "differs")
         rows.append(Row(cl, quoted, computed, verdict, why))
+
+    def add_verdict(key: str, computed: str, verdict: str, why: str) -> None:
+        cl = claims[key]
+        rows.append(Row(cl, cl.statement, computed, verdict, why))
 
     sx, sv = lin["sigma_x_paper_nm"], lin["sigma_v_paper_nm_per_s"]
     add(
@@ -274,29 +347,33 @@ def _rows(fb, unc, checks, slip, stats, stats_unc, settings) -> list[Row]:
         kr.passed,
         "the bound is negative because Delta_x > k_c + k_x",
     )
+    # the trajectory claims: the verdict functions of the per-regime table, at the paper's noise
     sm, st_ = slip["open_smooth"], slip["open_sticky"]
-    add("open_loop_smooth", f"stick-slip {_index(sm)}", _absent(sm),
-        f"criterion: max windowed velocity / v* > {STICK_SLIP_THRESHOLD:g} (nanofb/validate/_metrics.py)")
-    add("open_loop_stickslip", f"stick-slip {_index(st_)}", None if _absent(st_) is None else st_.present,
-        "same criterion")
+    per_regime = "; every regime in [the regime table](#regimes)"
+    add_verdict("open_loop_smooth", f"stick-slip {_index(sm)}", slip_verdict(sm, expect_present=False),
+                f"criterion: max windowed velocity / v* > {STICK_SLIP_THRESHOLD:g} "
+                "(nanofb/validate/_metrics.py)"
+                + per_regime)
+    add_verdict("open_loop_stickslip", f"stick-slip {_index(st_)}", slip_verdict(st_, expect_present=True),
+                "same criterion" + per_regime)
     fbp = slip["fb_paper"]
-    add("feedback_suppresses",
-        "; ".join(f"{e}: {_index(slip['fb_' + e])}" for e in ESTIMATORS) + f"; open loop: {_index(st_)}",
-        None if _absent(fbp) is None or _absent(st_) is None else (not fbp.present) and st_.present,
-        "the `paper` realization is the paper's causal controller; `analysis`/`ideal` are idealizations; "
-        "stopped paths are flagged in the Runs table")
+    add_verdict("feedback_suppresses",
+                "; ".join(f"{e}: {_index(slip['fb_' + e])}" for e in ESTIMATORS) + "; open loop: "
+                                                                                   f"{_index(st_)}",
+                suppression_verdict(st_, fbp),
+                "the `paper` realization is the paper's causal controller; `analysis`/`ideal` are "
+                "idealizations; "
+                "stopped paths are flagged in the Runs table" + per_regime)
     ur = stats_unc.get("paper")
-    if ur is None:
-        add("robust_tracking", "no surviving paths", False, "the uncertain ensemble diverged")
-    else:
-        err, a = ur["mean_error_nm"], unc.true_plant().a
-        add(
-            "robust_tracking",
-            f"mean error {err:.3g} +- {ur['mean_error_se_nm']:.2g} nm, "
-            f"stick-slip {_index(slip['unc_paper'])}",
-            abs(err) < a / 4 and bool(_absent(slip["unc_paper"])),
-            "reproduced if |E(x) - x*| < a/4 in the stationary window and no stick-slip",
-        )
+    a = unc.true_plant().a
+    err = None if ur is None else ur["mean_error_nm"]
+    add_verdict(
+        "robust_tracking",
+        "no surviving paths" if ur is None else
+        f"mean error {err:.3g} +- {ur['mean_error_se_nm']:.2g} nm, stick-slip {_index(slip['unc_paper'])}",
+        tracking_verdict(err, a, slip["unc_paper"]),
+        "reproduced if |E(x) - x*| < a/4 in the stationary window and no stick-slip" + per_regime,
+    )
     add(
         "charpoly",
         "s^3 + w_v/m s^2 + w_x/m s + kappa k_I/m (derived)",
@@ -304,45 +381,3 @@ def _rows(fb, unc, checks, slip, stats, stats_unc, settings) -> list[Row]:
         "the paper's cubic misses the factor 1/m on w_v, w_x and k_I",
     )
     return rows
-
-
-def _sampled_conclusions(extra: dict) -> list[str]:
-    hot = extra["hot_tip"]
-    paper_g = HOT_TIP_GAINS[0]  # the paper's k_x / k_c
-    v = hot[paper_g]
-    parts = [f"k_x = {g:g} k_c: predicted {h['predicted_radius']:.3g}, measured {h['measured_growth']:.3g}"
-             for g, h in hot.items() if h["measured_growth"] is not None]
-    diverged = v["status"].get("diverged", 0)
-    verb = "diverge" if diverged else "do not diverge here, although"
-    return [
-        f"Sampled data: position-passing estimators (`ideal`, `analysis`) {verb} at the paper's noise: "
-        "the hot tip settles within a sample, and the loop map grows by k_x/k_c = "
-        f"{v['predicted_radius']:.3g} per sample ({'; '.join(parts) or 'growth not measurable'}). The held "
-        f"lattice feed-forward drifts by {extra['sampled_lattice_feedforward_ratio']:.3g} F_f1 per sample "
-        "(`sampled_lattice_feedforward`)."
-    ]
-
-
-def _conclusions(rows, checks, slip, weak) -> list[str]:
-    v = {r.claim.key: r.verdict for r in rows}
-    out = []
-    both = v["open_loop_stickslip"] == v["open_loop_smooth"] == "reproduced"
-    out.append(
-        "Open loop: stick-slip for F_f2 = 15 nN and smooth sliding for 0.25 nN are "
-        f"{'confirmed' if both else 'NOT both confirmed'} by the simulator."
-    )
-    fbp = slip["fb_paper"]
-    absent = _absent(fbp)
-    state = "undecided" if absent is None else ("suppressed" if absent else "NOT suppressed")
-    out.append(f"Feedback with the paper's causal estimator: stick-slip {state} "
-               f"({_index(fbp)} vs {_index(slip['open_sticky'])} open loop).")
-    out.append(
-        "The paper's own example violates its weak-noise velocity condition and, with its stated "
-        "uncertainties, its bound Delta_x < k_c + k_x; its robustness claim is not covered by its theory."
-    )
-    out.append(
-        "The quoted sigma_v (0.38 and 0.26 nm/s) does not follow from the model; sigma_x = 0.05 nm does."
-    )
-    if weak:
-        out.append(weak.get("conclusion", ""))
-    return [c for c in out if c]

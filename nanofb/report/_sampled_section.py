@@ -76,6 +76,7 @@ def sampled_data_section(fb: Design, runner: Runner) -> tuple[str, dict]:
                      ", ".join(f"{k}: {v}" for k, v in sorted(counts.items()))])
     ff = check_design(fb)["sampled_lattice_feedforward"]
     md = [
+        '<a id="sampled"></a>',
         "## Sampled-data effects (the analysis is in continuous time)",
         "",
         f"The controller is sampled at Ts = {Ts:g} s with zero-order hold. Two effects follow that the "

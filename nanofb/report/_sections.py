@@ -72,7 +72,7 @@ def analysis_section(fb: Design, unc: Design, out: Path, figures: dict[str, Path
         ["region grid: eigenvalues agree with Routh-Hurwitz", f"{nominal.summary()['eig_agreement']:.3g}",
          "fraction of grid points"],
     ]
-    md = ["## Stability regions (linearized error system)", "",
+    md = ['<a id="analysis"></a>', "## Stability regions (linearized error system)", "",
           "Nominal region in the (k_x, k_I) plane from the Routh-Hurwitz boundary of the derived cubic, "
           "verified by batched eigenvalues of the scaled realization.", "",
           "![nominal region](region_nominal.png)", "",
@@ -150,6 +150,7 @@ def weak_noise_section(designs: Design | tuple[Design, ...], runner: Runner) -> 
         f"{', '.join(ok) if ok else 'none'} (of {', '.join(tried)})."
     )
     md = [
+        '<a id="weak"></a>',
         "## Weak-noise regime, where the linear theory is meant to hold",
         "",
         f"Design `{design.name}`: the paper's feedback design with D_xi = {design.plant.D_xi:.3g} nN**2*s, "

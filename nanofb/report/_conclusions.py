@@ -1,0 +1,143 @@
+"""The report's numbered conclusions: one sentence each, with the anchor of its section."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ._regimes import REGIMES, RegimeRow
+from ._sampled_section import HOT_TIP_GAINS
+
+__all__ = ["conclusions"]
+
+
+def _by_regime(row: RegimeRow) -> str:
+    return ", ".join(f"{c.regime}: {c.verdict}" for c in row.cells)
+
+
+def _open_loop(regimes: dict[str, RegimeRow], numbers: dict[str, Any]) -> str:
+    sm, st = regimes["open_loop_smooth"], regimes["open_loop_stickslip"]
+    both = [r for r in REGIMES if sm.cell(r).verdict == st.cell(r).verdict == "reproduced"]
+    undecided = [r for r in REGIMES if "not checkable" in (sm.cell(r).verdict, st.cell(r).verdict)]
+    floors = [numbers[r]["slip"]["sticky"].noise_floor for r in undecided if numbers[r]["slip"]["sticky"]]
+    tail = (
+        f"; at the {' and '.join(undecided)} the thermal jitter of the mean path (noise floor up to "
+        f"{max(floors):.3g} times the pushing speed) hides both"
+        if floors
+        else ""
+    )
+    where = " and ".join(both) if both else "no regime"
+    return (
+        f"Pushed at constant speed, the simulated tip sticks and slips on the strong lattice (15 nN) and "
+        f"slides smoothly on the weak one (0.25 nN), as the paper says, in {where} "
+        f"(weak lattice: {_by_regime(sm)}; strong: {_by_regime(st)}){tail}."
+    )
+
+
+def _feedback(regimes: dict[str, RegimeRow], numbers: dict[str, Any]) -> str:
+    row = regimes["feedback_suppresses"]
+    decided = row.decided
+    nf = numbers["noise-free"]["slip"]
+    fb, ol = nf["fb_paper"], nf["sticky"]
+    detail = (
+        f"without noise the windowed velocity still peaks at {fb.index:.3g} times the pushing speed "
+        f"against {ol.index:.3g} open loop"
+        if fb is not None and ol is not None
+        else ""
+    )
+    ok = [r for r in decided if row.cell(r).verdict == "reproduced"]
+    verb = (
+        f"removes the stick-slip in {' and '.join(ok)}"
+        if ok
+        else f"does not remove the stick-slip in any regime where this can be decided ({', '.join(decided)})"
+    )
+    return f"The paper's feedback, with its own causal estimator, {verb}: {detail}."
+
+
+def _robust(regimes: dict[str, RegimeRow]) -> str:
+    row = regimes["robust_tracking"]
+    return (
+        "With the paper's parameter uncertainties, the claim that the controlled mean trajectory matches "
+        "the ideal one (error below a quarter lattice constant and no stick-slip) comes out "
+        f"{_by_regime(row)}."
+    )
+
+
+def _estimator(est: dict[str, Any]) -> str:
+    p = est["prediction"]
+    nf = [r for r in est["rows"] if r["run"] == "noise-free"]
+    agree = sum(r["agrees"] for r in est["rows"])
+    first = nf[0] if nf else (est["rows"][0] if est["rows"] else None)
+    meas = (
+        f" (noise-free, {first['window'][0]:g}-{first['window'][1]:g} s: predicted "
+        f"{first['predicted_nm']:.3g} nm, measured {first['measured_nm']:.3g} nm)"
+        if first
+        else ""
+    )
+    return (
+        f"The cause is the paper's estimator: its estimate-and-control loop has many solutions and locks on "
+        f"the lowest one, so its lattice compensation becomes a constant {p['F_ff']:.3g} nN and the tip "
+        f"slides against the full lattice; this predicts the mean tracking error without simulation{meas}, "
+        f"within tolerance in {agree} of {len(est['rows'])} windows."
+    )
+
+
+def _sampled(extra: dict) -> str:
+    v = extra["hot_tip"][HOT_TIP_GAINS[0]]
+    diverged = v["status"].get("diverged", 0)
+    verb = "diverge" if diverged else "do not diverge here, although"
+    return (
+        f"At the paper's noise and sample period, the idealized estimators that pass the measured position "
+        f"through (`ideal`, `analysis`) {verb}: the hot tip settles within a sample, so the sampled loop "
+        f"multiplies the error by k_x/k_c = {v['predicted_radius']:.3g} per sample."
+    )
+
+
+def _works(works: dict[str, Any]) -> str:
+    if works.get("design") is None:
+        return ""
+    verdict = "passes" if works["validate_all_passed"] else "does not pass"
+    return (
+        f"The design `{works['design']}` ({works['estimator']} estimator) {verdict} `nanofb validate` on "
+        "its own plant at the report's size."
+    )
+
+
+def conclusions(
+    *,
+    rows: list,
+    regimes: list[RegimeRow],
+    regime_numbers: dict[str, Any],
+    checks: dict,
+    weak: dict,
+    sampled: dict,
+    noise: dict,
+    estimator: dict,
+    works: dict,
+) -> list[tuple[str, str]]:
+    """At most ten ``(sentence, anchor)`` pairs, in the report's order of importance."""
+    by_key = {r.claim.key: r for r in regimes}
+    v = {r.claim.key: r.verdict for r in rows}
+    out = [
+        (_open_loop(by_key, regime_numbers), "regimes"),
+        (_feedback(by_key, regime_numbers), "regimes"),
+        (_estimator(estimator), "estimator"),
+        (noise["statement"], "noise"),
+        (_robust(by_key), "regimes"),
+        (
+            "The paper's own example violates its weak-noise condition on the velocity and, with its stated "
+            "uncertainties, its bound Delta_x < k_c + k_x, so its robustness claim is not covered by its "
+            "theory "
+            f"(`weak_noise`: {v['weak_noise']}, `delta_x`: {v['delta_x']}).",
+            "check",
+        ),
+        (
+            "The quoted velocity spread sigma_v (0.38 and 0.26 nm/s) does not follow from the paper's model, "
+            f"while the position spread sigma_x = 0.05 nm does (`sigma_x_formula`: {v['sigma_x_formula']}, "
+            f"`sigma_v_formula`: {v['sigma_v_formula']}).",
+            "claims",
+        ),
+        (weak.get("conclusion", ""), "weak"),
+        (_sampled(sampled), "sampled"),
+        (_works(works), "works"),
+    ]
+    return [(text, anchor) for text, anchor in out if text][:10]

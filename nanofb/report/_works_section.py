@@ -1,0 +1,189 @@
+"""Report section "What works": a validated design file beside the paper's design.
+
+The design is read from a file (``nanofb reproduce --design FILE``; by default the committed
+``examples/weak-noise-quiet-design.toml`` written by ``nanofb design preset:weak-noise-quiet
+--validate``). The section shows its gains, sample period and estimator, its ``check`` and
+``validate`` tables, and its trajectories beside the paper's design (same plant, the paper's gains
+and estimator) on its own plant and at the paper's thermal noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from .._design_file import load_design
+from .._params import Design
+from .._presets import PRESETS
+from ..check import check_design
+from ..validate import Runner, stick_slip, validate_design
+from ._markdown import check_md, md_table
+
+__all__ = ["works_section", "DEFAULT_DESIGN_FILE", "design_estimator"]
+
+#: The validated design the report shows when ``--design`` is not given (repository-relative).
+DEFAULT_DESIGN_FILE = Path("examples") / "weak-noise-quiet-design.toml"
+#: Longest run of the section at the paper's noise [s] (the tip is hot there: ~1e6 steps per second).
+PAPER_NOISE_T_END = 2.0
+
+
+def design_estimator(design: Design) -> str:
+    """The estimator (controller key of :mod:`nanofb.sim`) a design chooses; ``paper`` by default."""
+    return str(getattr(design.controller, "estimator", "paper"))
+
+
+def _paper_controller_on(design: Design) -> Design:
+    """The paper's gains, filter and estimator on ``design``'s plant, motion and start."""
+    return replace(
+        design, controller=PRESETS["paper-feedback"].controller, name=f"paper design on {design.name}"
+    )
+
+
+def _at_paper_noise(design: Design) -> Design:
+    D = PRESETS["paper-feedback"].plant.D_xi
+    return replace(design, plant=replace(design.plant, D_xi=D), name=f"{design.name}@paper-Dxi")
+
+
+def works_section(
+    path: Path | None, runner: Runner, out: Path, figures: dict[str, Path]
+) -> tuple[str, dict[str, Any]]:
+    """The "What works" section for the design file ``path`` (None: says that none was found).
+
+    Parameters
+    ----------
+    path : Path or None
+        Design file.
+    runner : Runner
+        Runs the trajectories (settings' paths; the settings' duration on the design's own plant,
+        at most :data:`PAPER_NOISE_T_END` at the paper's noise).
+    out : Path
+        Folder of ``works.png``.
+    figures : dict
+        Gets ``works``.
+
+    Returns
+    -------
+    (str, dict)
+        Markdown and the numbers (``design``, ``estimator``, ``check``, ``validate``, ``runs``).
+    """
+    from . import _figures  # matplotlib only when the figure is drawn
+
+    head = ['<a id="works"></a>', "## What works", ""]
+    if path is None:
+        head.append(
+            f"No design file: `{DEFAULT_DESIGN_FILE}` is not in this checkout; "
+            "`nanofb reproduce --design FILE` shows a design here."
+        )
+        return "\n".join(head) + "\n", {"design": None}
+    design = load_design(path)
+    est = design_estimator(design)
+    c = design.controller
+    s = runner.settings
+    chk = check_design(design)
+    val = validate_design(
+        design,
+        controller=est,
+        n_paths=s.n_paths,
+        t_end=s.t_end,
+        seed=s.seed,
+        corners=False,
+        progress=runner.progress,
+        force=s.force,
+    )
+    paper = _paper_controller_on(design)
+    t_hot = min(s.t_end, PAPER_NOISE_T_END)
+    columns: dict[str, dict[str, Any]] = {
+        f"its plant (D_xi = {design.plant.D_xi:.3g})": {
+            "this design": runner.run(design, est),
+            "paper's design": runner.run(paper, "paper"),
+        },
+        f"paper's noise (D_xi = {PRESETS['paper-feedback'].plant.D_xi:g})": {
+            "this design": runner.run(_at_paper_noise(design), est, t_end=t_hot),
+            "paper's design": runner.run(_at_paper_noise(paper), "paper", t_end=t_hot),
+        },
+    }
+    rows, numbers_runs = [], {}
+    for col, runs in columns.items():
+        for label, res in runs.items():
+            d = design if label == "this design" else paper
+            if res.n_ok < 3:
+                rows.append(
+                    [col, label, "every path stopped" if res.n_ok == 0 else f"{res.n_ok} paths", "", ""]
+                )
+                numbers_runs[f"{col} / {label}"] = {"status": res.status_counts()}
+                continue
+            st = res.stationary()
+            sl = stick_slip(res, d)
+            numbers_runs[f"{col} / {label}"] = {
+                "mean_error_nm": st["mean_error_nm"],
+                "sigma_x_nm": st["sigma_x_nm"],
+                "stick_slip_index": sl.index,
+                "present": sl.present,
+                "status": res.status_counts(),
+            }
+            verdict = {True: "stick-slip", False: "no stick-slip", None: "undecidable"}[sl.present]
+            rows.append(
+                [
+                    col,
+                    label,
+                    f"{st['mean_error_nm']:.3g} +- {st['mean_error_se_nm']:.2g}",
+                    f"{st['sigma_x_nm']:.3g}",
+                    f"{sl.index:.3g} (floor {sl.noise_floor:.2g}): {verdict}",
+                ]
+            )
+    hot_col = list(columns)[1]
+    fig = _figures.regime_figure(
+        columns,
+        design.motion.v_star,
+        rows=("x", "v_avg", "F_p", "err"),
+        title=f"{design.name} ({est} estimator) beside the paper's design",
+        smooth={hot_col: design.plant.a / design.motion.v_star},
+    )
+    figures["works"] = _figures.save(fig, out / "works.png")
+    val_rows = [
+        [
+            f"`{x.name}`",
+            f"{x.lhs:.3g}",
+            f"{x.rhs:.3g}",
+            x.unit,
+            "pass" if x.passed else "**FAIL**",
+            x.description,
+        ]
+        for x in val.check.conditions
+    ]
+    md = head + [
+        f"Design `{design.name}` from `{path}`: k_x = {c.k_x:g} N/m, k_I = {c.k_I:g} N/(m s), "
+        f"T = {c.T:g} s, gamma_ft = {c.gamma_ft:g} 1/s, Ts = {c.sample_period:g} s, estimator `{est}`; "
+        f"plant D_xi = {design.plant.D_xi:.3g} nN^2 s, D_eta = {design.plant.D_eta:.3g} nN^2 s.",
+        "",
+        "`nanofb check`:",
+        "",
+        check_md(chk),
+        "",
+        f"`nanofb validate` ({s.n_paths} paths x {s.t_end:g} s, seed {s.seed}, no corners): "
+        f"{'**all pass**' if val.all_passed else '**not all pass**'}.",
+        "",
+        md_table(["condition", "lhs", "rhs", "unit", "result", "what"], val_rows),
+        "",
+        "Trajectories beside the paper's design (the paper's gains and `paper` estimator on the same "
+        "plant), "
+        f"on the design's own plant and with the paper's D_xi (runs of {t_hot:g} s there: the tip is hot):",
+        "",
+        "![what works](works.png)",
+        "",
+        md_table(["plant", "controller", "mean error [nm]", "sigma_x [nm]", "stick-slip"], rows),
+        "",
+    ]
+    numbers = {
+        "design": design.name,
+        "file": str(path),
+        "estimator": est,
+        "check": chk.to_dict(),
+        "validate_all_passed": val.all_passed,
+        "validate": [
+            {"name": x.name, "passed": x.passed, "lhs": x.lhs, "rhs": x.rhs} for x in val.check.conditions
+        ],
+        "runs": numbers_runs,
+    }
+    return "\n".join(md), numbers

@@ -1,0 +1,126 @@
+"""Verdict logic of the report's new sections, on synthetic inputs (no simulation).
+
+Per-regime trajectory verdicts (``nanofb.report._regimes``), the noise bracket of the paper's figure
+(``_noise_section``), the estimator's agreement rule (``_estimator_section``) and the numbered
+conclusions (``_markdown``).
+"""
+
+import math
+
+import pytest
+
+from nanofb import PRESETS
+from nanofb.report._estimator_section import explained
+from nanofb.report._markdown import conclusion_lines
+from nanofb.report._noise_section import NOISE_PLAN, NOISE_PLAN_QUICK, effective_noise, figure_verdicts
+from nanofb.report._regimes import (
+    REGIMES,
+    RegimeCell,
+    regime_design,
+    slip_verdict,
+    suppression_verdict,
+    tracking_verdict,
+)
+from nanofb.validate import STICK_SLIP_THRESHOLD, StickSlip
+
+
+def _st(index: float, floor: float) -> StickSlip:
+    """A criterion as :func:`nanofb.validate.stick_slip` builds it from its index and floor."""
+    present = None if 3.0 * floor >= STICK_SLIP_THRESHOLD else bool(index > STICK_SLIP_THRESHOLD)
+    return StickSlip(index=index, stuck_fraction=0.0, force_peak_to_peak=0.0, noise_floor=floor,
+                     present=present, threshold=STICK_SLIP_THRESHOLD, window_s=(0.0, 1.0))
+
+
+SLIPS, SMOOTH, NOISY = _st(16.0, 0.0), _st(1.2, 0.0), _st(800.0, 250.0)
+
+
+def test_slip_verdict_is_not_checkable_only_when_noise_dominated():
+    assert slip_verdict(SLIPS, expect_present=True) == "reproduced"
+    assert slip_verdict(SMOOTH, expect_present=True) == "differs"
+    assert slip_verdict(SMOOTH, expect_present=False) == "reproduced"
+    assert slip_verdict(SLIPS, expect_present=False) == "differs"
+    assert slip_verdict(NOISY, expect_present=True) == "not checkable"
+    assert slip_verdict(NOISY, expect_present=False) == "not checkable"
+    assert slip_verdict(None, expect_present=False) == "differs"  # every path stopped is a decision
+    # the floor alone decides checkability: just below 2/3 of the threshold it decides
+    assert slip_verdict(_st(1.5, 0.66), expect_present=False) == "reproduced"
+    assert slip_verdict(_st(1.5, 0.67), expect_present=False) == "not checkable"
+
+
+def test_suppression_needs_open_loop_slips_and_feedback_without():
+    assert suppression_verdict(SLIPS, SMOOTH) == "reproduced"
+    assert suppression_verdict(SLIPS, SLIPS) == "differs"
+    assert suppression_verdict(SMOOTH, SMOOTH) == "differs"  # nothing to suppress
+    assert suppression_verdict(SLIPS, None) == "differs"  # the feedback's paths were stopped
+    assert suppression_verdict(NOISY, NOISY) == "not checkable"
+    assert suppression_verdict(NOISY, SLIPS) == "differs"  # the feedback slips: decided whatever the noise
+    assert suppression_verdict(SLIPS, NOISY) == "not checkable"
+
+
+def test_tracking_needs_small_error_and_no_slips():
+    a = PRESETS["paper-uncertain"].true_plant().a
+    assert tracking_verdict(0.2 * a, a, SMOOTH) == "reproduced"
+    assert tracking_verdict(-0.2 * a, a, SLIPS) == "differs"
+    assert tracking_verdict(0.3 * a, a, SMOOTH) == "differs"
+    assert tracking_verdict(0.3 * a, a, NOISY) == "differs"  # the error decides, whatever the noise
+    assert tracking_verdict(0.1 * a, a, NOISY) == "not checkable"
+    assert tracking_verdict(None, a, SMOOTH) == "differs"
+    assert tracking_verdict(math.nan, a, SMOOTH) == "differs"
+
+
+def test_regime_designs_change_only_the_noise():
+    d = PRESETS["paper-feedback"]
+    nf, weak = regime_design(d, "noise-free"), regime_design(d, "weak noise")
+    assert (nf.plant.D_xi, nf.plant.D_eta) == (0.0, 0.0)
+    assert weak.plant.D_xi == PRESETS["weak-noise"].plant.D_xi and weak.plant.D_eta == d.plant.D_eta
+    for x in (nf, weak):
+        assert x.controller == d.controller and x.motion == d.motion and x.initial == d.initial
+    assert regime_design(d, "paper noise") is d
+    with pytest.raises(ValueError, match="unknown regime"):
+        regime_design(d, "loud")
+    with pytest.raises(ValueError):
+        RegimeCell("loud", "reproduced", "")
+    assert REGIMES == ("noise-free", "weak noise", "paper noise")
+
+
+def test_figure_verdicts_and_bracket():
+    smooth = {1e-9: 0, 1e-8: 0, 1e-7: 0, 3e-7: 1, 1e-2: -1}
+    sticky = {1e-9: 1, 1e-7: 1, 1e-2: -1}
+    v = figure_verdicts(smooth, sticky)
+    assert v == {1e-9: True, 1e-7: True, 3e-7: False, 1e-2: None}  # 1e-8: sticky not run, undecided
+    eff = effective_noise(v)
+    assert (eff["below"], eff["above"]) == (1e-7, 3e-7)
+    assert eff["estimate"] == pytest.approx(math.sqrt(1e-7 * 3e-7))
+    assert eff["factor"] == pytest.approx(math.sqrt(3.0))
+    assert eff["sqrt_estimate"] == pytest.approx(eff["estimate"] ** 0.5)
+    # a failure below an appearance closes the bracket there (the figure must hold at every smaller D)
+    eff2 = effective_noise({1e-9: True, 1e-8: False, 1e-7: True})
+    assert (eff2["below"], eff2["above"]) == (1e-9, 1e-8)
+    assert effective_noise({1e-9: True})["above"] is None
+    assert effective_noise({1e-9: None})["below"] is None
+    # the sticky case's own contradiction suffices
+    assert figure_verdicts({}, {1e-5: 0}) == {1e-5: False}
+
+
+def test_noise_plans_are_consistent():
+    for plan in (NOISE_PLAN, NOISE_PLAN_QUICK):
+        for name in ("smooth", "sticky", "paper"):
+            t_end, (w0, w1) = plan.size(name)
+            assert 0 < w0 < w1 == t_end
+    assert len(NOISE_PLAN_QUICK.smooth) < len(NOISE_PLAN.smooth)
+    # the quick bracket is decided at values of both grids or by the smooth case alone
+    assert set(NOISE_PLAN_QUICK.sticky) <= set(NOISE_PLAN_QUICK.smooth)
+
+
+def test_explained_adds_three_standard_errors():
+    assert explained(-3.1, 0.0, -3.6, 0.77)
+    assert not explained(-2.8, 0.0, -3.6, 0.77)
+    assert explained(-2.8, 0.02, -3.6, 0.77)
+    assert explained(-3.1, math.nan, -3.6, 0.77)
+
+
+def test_conclusions_are_numbered_links_and_at_most_ten():
+    lines = conclusion_lines([("First.", "regimes"), ("Second.", "noise")])
+    assert lines == ["1. First. [(section)](#regimes)", "2. Second. [(section)](#noise)"]
+    with pytest.raises(ValueError, match="at most ten"):
+        conclusion_lines([("x", "y")] * 11)
