@@ -28,8 +28,11 @@ def repro(tmp_path_factory):
 def test_report_files_and_structure(repro):
     text = repro.report.read_text()
     assert "QUICK MODE" in text
-    for heading in ("## Conclusions", "## The paper's numbers against nanofb's", "## Open loop",
-                    "## Feedback vs open loop", "## `nanofb check` of the paper's designs",
+    for heading in ("## Conclusions", "## The paper's numbers against nanofb's",
+                    "## The paper's trajectory claims, decided per noise regime",
+                    "## The paper's effective noise",
+                    "## Why the paper's estimator leaves a mean error and slips", "## What works",
+                    "## Statistics at the paper's noise", "## `nanofb check` of the paper's designs",
                     "## Stability regions", "## Weak-noise regime", "## Sampled-data effects", "## Runs"):
         assert heading in text, heading
     for name, path in repro.figures.items():

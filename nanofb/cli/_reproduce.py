@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import replace
 
+from .._design_file import load_design
 from . import check_output_dir
 
 
@@ -41,8 +42,6 @@ def run(args: argparse.Namespace) -> int:
     check_output_dir(args.out, "--out")
     design_file = None
     if args.design is not None:
-        from .._design_file import load_design  # light: tomllib and the design dataclasses
-
         load_design(args.design)  # a bad file is a usage error (exit 2) before any simulation
         design_file = args.design
     settings = RunSettings.for_mode(quick=args.quick, seed=args.seed, progress=not args.no_progress,

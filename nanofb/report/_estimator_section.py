@@ -17,6 +17,7 @@ import numpy as np
 from .._params import Design
 from ..sim import SimResult
 from ..validate import PaperLoopPrediction, measure_paper_loop, paper_estimator_bias
+from . import _figures
 from ._markdown import md_table
 
 __all__ = ["estimator_section", "explained", "slips", "SLIP_FRACTION"]
@@ -104,8 +105,6 @@ def estimator_section(
         Markdown and the numbers: ``prediction`` (dict of :class:`PaperLoopPrediction`),
         ``rows`` (per run and window: predicted, measured, se, tolerance, agrees), ``slips``.
     """
-    from . import _figures  # matplotlib only when the figure is drawn
-
     def key(d: Design) -> Design:  # the prediction does not depend on the noise
         return replace(d, plant=replace(d.plant, D_xi=0.0, D_eta=0.0), name="")
 

@@ -206,7 +206,8 @@ def regime_figure(columns: dict[str, dict[str, Any]], v_star: float, *,
     import matplotlib.pyplot as plt  # matplotlib is slow to import: only when drawing
 
     nc = len(columns)
-    fig, axes = plt.subplots(len(rows), nc, figsize=(4.6 * nc, 2.7 * len(rows) + (0.8 if len(rows) == 1 else 0.0)), sharex="col", squeeze=False)
+    height = 2.7 * len(rows) + (0.8 if len(rows) == 1 else 0.0)
+    fig, axes = plt.subplots(len(rows), nc, figsize=(4.6 * nc, height), sharex="col", squeeze=False)
     for j, (col, runs) in enumerate(columns.items()):
         t_ref = None
         drawn: dict[str, np.ndarray] = {}

@@ -19,6 +19,7 @@ from ..sim import MIN_STATIONARY_PATHS, SimResult
 from ..validate import STICK_SLIP_THRESHOLD, Runner, RunSettings, StickSlip, stick_slip
 from ._claims import PAPER_CLAIMS, Claim
 from ._markdown import md_table
+from ._sections import ESTIMATORS
 
 __all__ = [
     "REGIMES",
@@ -189,7 +190,6 @@ def decide_regimes(
         The rows (order of :data:`TRAJECTORY_CLAIMS`) and, per regime, the runs (``runs``), their
         stick-slip criteria (``slip``) and the uncertain plant's mean error (``robust_error_nm``).
     """
-    from ._sections import ESTIMATORS  # the estimator realizations the report runs everywhere
 
     claims = {c.key: c for c in PAPER_CLAIMS}
     a = designs["uncertain"].true_plant().a

@@ -18,6 +18,7 @@ from .._params import Design
 from .._presets import PRESETS
 from ..check import check_design
 from ..validate import Runner, stick_slip, validate_design
+from . import _figures
 from ._markdown import check_md, md_table
 
 __all__ = ["works_section", "DEFAULT_DESIGN_FILE", "design_estimator"]
@@ -67,8 +68,6 @@ def works_section(
     (str, dict)
         Markdown and the numbers (``design``, ``estimator``, ``check``, ``validate``, ``runs``).
     """
-    from . import _figures  # matplotlib only when the figure is drawn
-
     head = ['<a id="works"></a>', "## What works", ""]
     if path is None:
         head.append(
