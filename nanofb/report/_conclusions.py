@@ -10,56 +10,59 @@ from ._sampled_section import HOT_TIP_GAINS
 __all__ = ["conclusions"]
 
 
-def _by_regime(row: RegimeRow) -> str:
-    return ", ".join(f"{c.regime}: {c.verdict}" for c in row.cells)
+#: How a sentence names each regime.
+_PHRASE = {"noise-free": "without noise", "weak noise": "at weak noise", "paper noise": "at the paper's "
+                                                                                        "noise"}
+
+
+def _where(regimes: list[str]) -> str:
+    return " and ".join(_PHRASE[r] for r in regimes) if regimes else "in no regime"
+
+
+def _verdicts_in(row: RegimeRow, verdict: str) -> list[str]:
+    return [c.regime for c in row.cells if c.verdict == verdict]
 
 
 def _open_loop(regimes: dict[str, RegimeRow], numbers: dict[str, Any]) -> str:
     sm, st = regimes["open_loop_smooth"], regimes["open_loop_stickslip"]
     both = [r for r in REGIMES if sm.cell(r).verdict == st.cell(r).verdict == "reproduced"]
-    undecided = [r for r in REGIMES if "not checkable" in (sm.cell(r).verdict, st.cell(r).verdict)]
+    differs = [r for r in REGIMES if "differs" in (sm.cell(r).verdict, st.cell(r).verdict)]
+    undecided = [r for r in REGIMES if r not in differs and "not checkable" in (sm.cell(r).verdict,
+                                                                                 st.cell(r).verdict)]
     floors = [numbers[r]["slip"]["sticky"].noise_floor for r in undecided if numbers[r]["slip"]["sticky"]]
-    tail = (
-        f"; at the {' and '.join(undecided)} the thermal jitter of the mean path (noise floor up to "
-        f"{max(floors):.3g} times the pushing speed) hides both"
-        if floors
-        else ""
-    )
-    where = " and ".join(both) if both else "no regime"
-    return (
-        f"Pushed at constant speed, the simulated tip sticks and slips on the strong lattice (15 nN) and "
-        f"slides smoothly on the weak one (0.25 nN), as the paper says, in {where} "
-        f"(weak lattice: {_by_regime(sm)}; strong: {_by_regime(st)}){tail}."
-    )
+    parts = []
+    if differs:
+        parts.append(f"not {_where(differs)}")
+    if floors:
+        parts.append(f"{_where(undecided)} the thermal jitter of the mean path (up to {max(floors):.3g} "
+                     "times "
+                     "the pushing speed) hides the difference")
+    tail = ("; " + "; ".join(parts)) if parts else ""
+    return (f"Pushed at constant speed, the simulated tip sticks and slips on the strong lattice (15 nN) and "
+            f"slides smoothly on the weak one (0.25 nN), as the paper says, {_where(both)}{tail}.")
 
 
 def _feedback(regimes: dict[str, RegimeRow], numbers: dict[str, Any]) -> str:
     row = regimes["feedback_suppresses"]
-    decided = row.decided
     nf = numbers["noise-free"]["slip"]
     fb, ol = nf["fb_paper"], nf["sticky"]
-    detail = (
-        f"without noise the windowed velocity still peaks at {fb.index:.3g} times the pushing speed "
-        f"against {ol.index:.3g} open loop"
-        if fb is not None and ol is not None
-        else ""
-    )
-    ok = [r for r in decided if row.cell(r).verdict == "reproduced"]
-    verb = (
-        f"removes the stick-slip in {' and '.join(ok)}"
-        if ok
-        else f"does not remove the stick-slip in any regime where this can be decided ({', '.join(decided)})"
-    )
-    return f"The paper's feedback, with its own causal estimator, {verb}: {detail}."
+    detail = (f": without noise the tip still jumps at up to {fb.index:.3g} times the pushing speed "
+              f"({ol.index:.3g} times in open loop)" if fb is not None and ol is not None else "")
+    ok, bad = _verdicts_in(row, "reproduced"), _verdicts_in(row, "differs")
+    verb = (f"removes the stick-slip {_where(ok)}" if ok else
+            f"does not remove the stick-slip wherever this can be decided ({_where(bad)})")
+    return f"The paper's feedback, with its own causal estimator, {verb}{detail}."
 
 
 def _robust(regimes: dict[str, RegimeRow]) -> str:
     row = regimes["robust_tracking"]
-    return (
-        "With the paper's parameter uncertainties, the claim that the controlled mean trajectory matches "
-        "the ideal one (error below a quarter lattice constant and no stick-slip) comes out "
-        f"{_by_regime(row)}."
-    )
+    ok, bad, na = (_verdicts_in(row, v) for v in ("reproduced", "differs", "not checkable"))
+    parts = [f"holds {_where(ok)}"] if ok else []
+    parts += [f"fails {_where(bad)}"] if bad else []
+    parts += [f"cannot be judged {_where(na)}"] if na else []
+    joined = parts[0] if len(parts) == 1 else ", ".join(parts[:-1]) + " and " + parts[-1]
+    return ("With the paper's parameter uncertainties, its claim that the controlled mean trajectory matches "
+            f"the ideal one (error below a quarter lattice constant, no stick-slip) {joined}.")
 
 
 def _estimator(est: dict[str, Any]) -> str:

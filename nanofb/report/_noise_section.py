@@ -77,7 +77,7 @@ class NoiseSweepPlan:
 #: step drops to ~1e-8 s, thousands of times the cost of a cell here).
 NOISE_PLAN = NoiseSweepPlan(
     smooth=(1e-9, 1e-8, 1e-7, 3e-7, 1e-6, 1e-5),
-    sticky=(1e-8, 1e-7, 1e-6, 1e-5),
+    sticky=(1e-8, 1e-7, 1e-6),
     paper=(1e-8, 1e-7, 1e-6, 1e-5),
 )
 #: ``--quick``: fewer cells.
@@ -327,13 +327,11 @@ def _observations(cells: dict[str, list[dict[str, Any]]]) -> list[str]:
             "paths in step (small noise floor): noise-induced stick-slip of the simulated model, "
             "absent without noise. "
         )
-    fading = [c for c in cells["sticky"] if c["flag"] == 1]
-    if len(fading) >= 2 and fading[-1]["index"] < fading[0]["index"]:
-        out.append(
-            f"At 15 nN the mean path's index falls from {fading[0]['index']:.3g} to "
-            f"{fading[-1]['index']:.3g} as the noise grows and the slips of different paths fall out "
-            "of step. "
-        )
+    sticky = [c for c in cells["sticky"] if not c["failure"]]
+    if sticky and all(c["flag"] == 1 for c in sticky):
+        lo, hi = min(c["index"] for c in sticky), max(c["index"] for c in sticky)
+        out.append(f"At 15 nN the sawtooth stays in the mean path over the whole grid (index {lo:.3g} to "
+                   f"{hi:.3g}). ")
     return ["".join(out).strip(), ""] if out else []
 
 

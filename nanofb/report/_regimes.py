@@ -51,7 +51,9 @@ def regime_design(design: Design, regime: str) -> Design:
     """``design`` in a regime: noise off, the ``weak-noise`` preset's ``D_xi``, or unchanged.
 
     ``noise-free`` sets ``D_xi = D_eta = 0``; ``weak noise`` sets ``D_xi`` to that of the
-    ``weak-noise`` preset (``D_eta`` unchanged); ``paper noise`` returns ``design``.
+    ``weak-noise`` preset (``D_eta`` unchanged); ``paper noise`` returns ``design``. Where the result
+    equals a preset but for its name (the paper's feedback design at weak noise is ``weak-noise``),
+    that preset is returned.
     """
     if regime == "paper noise":
         return design
@@ -61,7 +63,11 @@ def regime_design(design: Design, regime: str) -> Design:
         plant, tag = replace(design.plant, D_xi=PRESETS["weak-noise"].plant.D_xi), "weak-Dxi"
     else:
         raise ValueError(f"unknown regime {regime!r}; known: {', '.join(REGIMES)}")
-    return replace(design, plant=plant, name=f"{design.name}@{tag}")
+    out = replace(design, plant=plant, name=f"{design.name}@{tag}")
+    for preset in PRESETS.values():  # a preset in all but its name is that preset (its runs are shared)
+        if replace(out, name=preset.name) == preset:
+            return preset
+    return out
 
 
 def regime_run_size(regime: str, settings: RunSettings, kind: str = "sticky") -> dict[str, Any]:

@@ -31,7 +31,7 @@ from ._regimes import (
 )
 from ._sampled_section import sampled_data_section
 from ._sections import ESTIMATORS, analysis_section, weak_noise_section
-from ._works_section import DEFAULT_DESIGN_FILE, works_section
+from ._works_section import default_design_file, works_section
 
 __all__ = ["Row", "Reproduction", "reproduce", "ESTIMATORS", "printed_match"]
 
@@ -122,8 +122,9 @@ def reproduce(
     force : bool
         Run even when the cost pre-flight finds the runs absurdly long or large.
     design_file : str, Path or None
-        Design file of the "What works" section; default :data:`DEFAULT_DESIGN_FILE` where it
-        exists (the section says when there is none).
+        Design file of the "What works" section; default ``examples/weak-noise-quiet-design.toml``
+        where it exists (:func:`~nanofb.report._works_section.default_design_file`; the section says
+        when there is none).
 
     Returns
     -------
@@ -142,8 +143,8 @@ def reproduce(
     out = output_dir(out)
     if settings is None:
         settings = RunSettings.for_mode(quick=quick, seed=seed, progress=progress, force=force)
-    if design_file is None and DEFAULT_DESIGN_FILE.is_file():
-        design_file = DEFAULT_DESIGN_FILE
+    if design_file is None:
+        design_file = default_design_file()
     runner = Runner(settings)
     fb, unc = PRESETS["paper-feedback"], PRESETS["paper-uncertain"]
     smooth, sticky = PRESETS["paper-open-loop-smooth"], PRESETS["paper-open-loop-stickslip"]
@@ -183,7 +184,8 @@ def reproduce(
                                           seed=settings.seed, store=out / "noise-sweep",
                                           paper_D_xi=fb.plant.D_xi)
     est_runs = {r: (regime_design(fb, r), regime_numbers[r]["runs"]["fb_paper"]) for r in REGIMES}
-    est_runs.update({d.name: (d, runner.run(d, "paper")) for d in weak})
+    shown = {d.name for d, _ in est_runs.values()}  # `weak-noise` is the weak regime's feedback design
+    est_runs.update({d.name: (d, runner.run(d, "paper")) for d in weak if d.name not in shown})
     est_md, est_extra = estimator_section(fb, est_runs, out, figures)
     works_md, works_extra = works_section(None if design_file is None else Path(design_file), runner, out,
                                           figures)

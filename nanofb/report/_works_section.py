@@ -21,10 +21,20 @@ from ..validate import Runner, stick_slip, validate_design
 from . import _figures
 from ._markdown import check_md, md_table
 
-__all__ = ["works_section", "DEFAULT_DESIGN_FILE", "design_estimator"]
+__all__ = ["works_section", "DEFAULT_DESIGN_FILE", "default_design_file", "design_estimator"]
 
 #: The validated design the report shows when ``--design`` is not given (repository-relative).
 DEFAULT_DESIGN_FILE = Path("examples") / "weak-noise-quiet-design.toml"
+#: The repository of a source checkout (the package's parent folder).
+_REPO = Path(__file__).resolve().parents[2]
+
+
+def default_design_file() -> Path | None:
+    """:data:`DEFAULT_DESIGN_FILE` in the working folder or beside the package's checkout; None if absent."""
+    for path in (DEFAULT_DESIGN_FILE, _REPO / DEFAULT_DESIGN_FILE):
+        if path.is_file():
+            return path
+    return None
 #: Longest run of the section at the paper's noise [s] (the tip is hot there: ~1e6 steps per second).
 PAPER_NOISE_T_END = 2.0
 
