@@ -230,6 +230,9 @@ def estimator_section(
             f"every {slip['steady_period_s']:.3g} s against a = {fb.plant.a:g} nm every "
             f"{pred.slip_period:.3g} s.",
             "",
+            "The noise-free run (grey) against the prediction (red, with its tolerance band) and the value "
+            "the filter's DC gain alone would give (blue dotted):",
+            "",
             "![paper estimator](paper_estimator.png)",
             "",
         ]
