@@ -271,6 +271,7 @@ def noise_section(
         )
     else:
         stated = "The paper's open-loop figure appears at no swept D_xi > 0."
+    ends = _bracket_ends(cells, eff)
     md = [
         '<a id="noise"></a>',
         "## The paper's effective noise",
@@ -298,7 +299,7 @@ def noise_section(
             rows,
         ),
         "",
-        stated,
+        stated + ends,
         "",
         *_observations(cells),
         "Cells above ~1.5e-5 nN^2 s are not run: the 15 nN tip is hot there and the simulator's step "
@@ -315,6 +316,24 @@ def noise_section(
         "flag_meanings": STICK_SLIP_FLAGS,
     }
     return "\n".join(md), numbers
+
+
+def _bracket_ends(cells: dict[str, list[dict[str, Any]]], eff: dict[str, Any]) -> str:
+    """How far the deciding indices at the bracket's ends lie from the threshold, in noise floors."""
+    parts, dists = [], []
+    for key in ("below", "above"):
+        for name, label in (("smooth", "0.25 nN"), ("sticky", "15 nN")):
+            c = next((c for c in cells[name] if c["D_xi"] == eff[key] and not c["failure"]), None)
+            if c is not None and c["noise_floor"] > 0:
+                dists.append(abs(c["index"] - STICK_SLIP_THRESHOLD) / c["noise_floor"])
+                parts.append(f"{label} at {c['D_xi']:.3g}: index {c['index']:.3g}, {dists[-1]:.3g} noise "
+                             "floors "
+                             "from the threshold")
+    if not parts:
+        return ""
+    verdict = ("so the seed cannot change a verdict there and the bracket is the uncertainty"
+               if min(dists) >= 3 else "so another seed may move the bracket by one grid step")
+    return f" At the bracket's ends ({'; '.join(parts)}), {verdict}."
 
 
 def _observations(cells: dict[str, list[dict[str, Any]]]) -> list[str]:

@@ -172,6 +172,11 @@ def tracking_verdict(mean_error: float | None, a: float, st: StickSlip | None) -
     return _verdict(not st.present)
 
 
+def _mean_error(res: SimResult) -> float | None:
+    """Stationary mean tracking error [nm] (second half), or None without enough surviving paths."""
+    return res.stationary()["mean_error_nm"] if res.n_ok >= MIN_STATIONARY_PATHS else None
+
+
 def _slip(res: SimResult, design: Design) -> StickSlip | None:
     return stick_slip(res, design) if res.n_ok >= 1 else None
 
@@ -222,8 +227,7 @@ def decide_regimes(
             )
         src = {"smooth": designs["smooth"], "sticky": designs["sticky"], "unc_paper": designs["uncertain"]}
         slip = {k: _slip(r, src.get(k, designs["feedback"])) for k, r in runs.items()}
-        unc = runs["unc_paper"]
-        err = unc.stationary()["mean_error_nm"] if unc.n_ok >= MIN_STATIONARY_PATHS else None
+        err = _mean_error(runs["unc_paper"])
         numbers[regime] = {
             "runs": runs,
             "slip": slip,
@@ -238,12 +242,19 @@ def decide_regimes(
         cells["open_loop_stickslip"].append(
             RegimeCell(regime, slip_verdict(st, expect_present=True), index_text(st))
         )
-        others = "; ".join(f"`{e}`: {index_text(slip['fb_' + e])}" for e in ESTIMATORS if e != "paper")
+        errors = {e: _mean_error(runs[f"fb_{e}"]) for e in ESTIMATORS}
+        numbers[regime]["feedback_error_nm"] = errors
+
+        def est_text(e: str, slip: dict = slip, errors: dict = errors) -> str:
+            err = "" if errors[e] is None else f", mean error {errors[e]:.3g} nm"
+            return f"`{e}`: {index_text(slip['fb_' + e])}{err}"
+
+        others = "; ".join(est_text(e) for e in ESTIMATORS if e != "paper")
         cells["feedback_suppresses"].append(
             RegimeCell(
                 regime,
                 suppression_verdict(st, fb),
-                f"`paper`: {index_text(fb)}; open loop: {index_text(st)} ({others})",
+                f"{est_text('paper')}; open loop: {index_text(st)} ({others})",
             )
         )
         err_text = "no surviving paths" if err is None else f"mean error {err:.3g} nm (a/4 = {a / 4:g} nm)"
