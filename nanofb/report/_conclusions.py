@@ -80,8 +80,27 @@ def _estimator(est: dict[str, Any]) -> str:
         f"The cause is the paper's estimator: its estimate-and-control loop has many solutions and locks on "
         f"the lowest one, so its lattice compensation becomes a constant {p['F_ff']:.3g} nN and the tip "
         f"slides against the full lattice; this predicts the mean tracking error without simulation{meas}, "
-        f"within tolerance in {agree} of {len(est['rows'])} windows."
+        f"within tolerance in {agree} of {len(est['rows'])} windows{_misses(est)}."
     )
+
+
+def _misses(est: dict[str, Any]) -> str:
+    runs = sorted({r["run"] for r in est["rows"] if not r["agrees"]})
+    return f" (not: {', '.join(runs)})" if runs else ""
+
+
+def _weak(weak: dict[str, Any]) -> str:
+    if not weak or "sim" not in weak:
+        return ""
+    lin = weak["linear"]["sigma_x_full_nm"]
+    matched, missed = [], []
+    for design, per in weak["sim"].items():
+        for est, v in per.items():
+            (matched if abs(v["ratio"] - 1) <= 3 * v["rel_se"] else missed).append(f"`{est}` at {design}")
+    return (f"With weak noise, where the paper's linear theory is meant to hold, its position spread "
+            f"({lin:.3g} nm) is matched within 3 standard errors by {', '.join(matched) or 'no run'}, and "
+            "not by "
+            f"{', '.join(missed) or 'any other'}.")
 
 
 def _sampled(extra: dict) -> str:
@@ -139,7 +158,7 @@ def conclusions(
             f"`sigma_v_formula`: {v['sigma_v_formula']}).",
             "claims",
         ),
-        (weak.get("conclusion", ""), "weak"),
+        (_weak(weak), "weak"),
         (_sampled(sampled), "sampled"),
         (_works(works), "works"),
     ]

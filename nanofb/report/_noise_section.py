@@ -349,8 +349,8 @@ def _observations(cells: dict[str, list[dict[str, Any]]]) -> list[str]:
     sticky = [c for c in cells["sticky"] if not c["failure"]]
     if sticky and all(c["flag"] == 1 for c in sticky):
         lo, hi = min(c["index"] for c in sticky), max(c["index"] for c in sticky)
-        out.append(f"At 15 nN the sawtooth stays in the mean path over the whole grid (index {lo:.3g} to "
-                   f"{hi:.3g}). ")
+        span = f"{lo:.3g}" if f"{lo:.3g}" == f"{hi:.3g}" else f"{lo:.3g} to {hi:.3g}"
+        out.append(f"At 15 nN the sawtooth stays in the mean path over the whole grid (index {span}). ")
     return ["".join(out).strip(), ""] if out else []
 
 
