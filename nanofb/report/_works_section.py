@@ -37,6 +37,9 @@ def default_design_file() -> Path | None:
     return None
 #: Longest run of the section at the paper's noise [s] (the tip is hot there: ~1e6 steps per second).
 PAPER_NOISE_T_END = 2.0
+#: Size of the design's own trajectory runs: a validated design samples fast (``Ts`` ~ 1e-5 s), and its
+#: estimator may run on the simulator's Python path, so its runs are short and few.
+DESIGN_RUN = {"n_paths": 4, "t_end": 1.0}
 
 
 def design_estimator(design: Design) -> str:
@@ -66,8 +69,8 @@ def works_section(
     path : Path or None
         Design file.
     runner : Runner
-        Runs the trajectories (settings' paths; the settings' duration on the design's own plant,
-        at most :data:`PAPER_NOISE_T_END` at the paper's noise).
+        Runs the trajectories: the design's at most :data:`DESIGN_RUN` (and
+        :data:`PAPER_NOISE_T_END`), the paper's design at the settings' size.
     out : Path
         Folder of ``works.png``.
     figures : dict
@@ -102,20 +105,23 @@ def works_section(
     )
     paper = _paper_controller_on(design)
     t_hot = min(s.t_end, PAPER_NOISE_T_END)
+    size = {"n_paths": min(DESIGN_RUN["n_paths"], s.n_paths), "t_end": min(DESIGN_RUN["t_end"], s.t_end)}
+    hot = {"n_paths": size["n_paths"], "t_end": min(size["t_end"], t_hot)}
     columns: dict[str, dict[str, Any]] = {
         f"its plant (D_xi = {design.plant.D_xi:.3g})": {
-            "this design": runner.run(design, est),
+            "this design": runner.run(design, est, **size),
             "paper's design": runner.run(paper, "paper"),
         },
         f"paper's noise (D_xi = {PRESETS['paper-feedback'].plant.D_xi:g})": {
-            "this design": runner.run(_at_paper_noise(design), est, t_end=t_hot),
-            "paper's design": runner.run(_at_paper_noise(paper), "paper", t_end=t_hot),
+            "this design": runner.run(_at_paper_noise(design), est, **hot),
+            "paper's design": runner.run(PRESETS["paper-feedback"], "paper"),  # the report's own run
         },
     }
     rows, numbers_runs = [], {}
     for col, runs in columns.items():
         for label, res in runs.items():
-            d = design if label == "this design" else paper
+            own = col.startswith("its")
+            d = design if label == "this design" else paper if own else PRESETS["paper-feedback"]
             if res.n_ok < 3:
                 rows.append(
                     [col, label, "every path stopped" if res.n_ok == 0 else f"{res.n_ok} paths", "", ""]
@@ -175,9 +181,10 @@ def works_section(
         "",
         md_table(["condition", "lhs", "rhs", "unit", "result", "what"], val_rows),
         "",
-        "Trajectories beside the paper's design (the paper's gains and `paper` estimator on the same "
-        "plant), "
-        f"on the design's own plant and with the paper's D_xi (runs of {t_hot:g} s there: the tip is hot):",
+        f"Trajectories of the design ({size['n_paths']} paths x {size['t_end']:g} s on its plant, "
+        f"{hot['t_end']:g} s with the paper's D_xi and its own D_eta) beside the paper's design: the paper's "
+        "gains and `paper` estimator on the same plant, and the report's `paper-feedback` run at the paper's "
+        f"noise ({s.n_paths} paths x {s.t_end:g} s):",
         "",
         "![what works](works.png)",
         "",
