@@ -30,7 +30,7 @@ from ._regimes import (
     tracking_verdict,
 )
 from ._sampled_section import sampled_data_section
-from ._sections import ESTIMATORS, analysis_section, weak_noise_section
+from ._sections import ESTIMATORS, analysis_section, weak_noise_section, weak_run_size
 from ._works_section import default_design_file, works_section
 
 __all__ = ["Row", "Reproduction", "reproduce", "ESTIMATORS", "printed_match"]
@@ -185,7 +185,8 @@ def reproduce(
                                           paper_D_xi=fb.plant.D_xi)
     est_runs = {r: (regime_design(fb, r), regime_numbers[r]["runs"]["fb_paper"]) for r in REGIMES}
     shown = {d.name for d, _ in est_runs.values()}  # `weak-noise` is the weak regime's feedback design
-    est_runs.update({d.name: (d, runner.run(d, "paper")) for d in weak if d.name not in shown})
+    est_runs.update({d.name: (d, runner.run(d, "paper", **weak_run_size(d, "paper", runner)))
+                     for d in weak if d.name not in shown})
     est_md, est_extra = estimator_section(fb, est_runs, out, figures)
     works_md, works_extra = works_section(None if design_file is None else Path(design_file), runner, out,
                                           figures)

@@ -15,11 +15,27 @@ from ..sim import MIN_STATIONARY_PATHS
 from ..validate import Runner, linear_prediction, stick_slip
 from ._markdown import md_table
 
-__all__ = ["analysis_section", "weak_noise_section", "ESTIMATORS"]
+__all__ = ["analysis_section", "weak_noise_section", "weak_run_size", "ESTIMATORS", "FAST_SAMPLED_PATHS"]
 
 #: The estimator realizations the report runs side by side (controller keys of :mod:`nanofb.sim`):
 #: on the paper's designs, and in the weak-noise regime where the linear theory is meant to hold.
 ESTIMATORS = ("paper", "analysis", "ideal")
+
+
+#: Paths of a weak-noise `paper` run with more than :data:`FAST_SAMPLES` controller samples per path:
+#: its root solve at every sample makes it the report's most expensive run (``weak-noise-fast``,
+#: 1e5 samples per path), and its result (sigma_x ~2e5 times the linear value, the lock's mean
+#: error) needs no 20 paths.
+FAST_SAMPLED_PATHS = 8
+FAST_SAMPLES = 2e4
+
+
+def weak_run_size(design: Design, estimator: str, runner: Runner) -> dict[str, Any]:
+    """``n_paths`` of a weak-noise run (``{}``: the settings'), capped for fast-sampled `paper` runs."""
+    s = runner.settings
+    if estimator == "paper" and s.t_end / design.controller.sample_period > FAST_SAMPLES:
+        return {"n_paths": min(s.n_paths, FAST_SAMPLED_PATHS)}
+    return {}
 
 
 def _save(handle: Any, path: Path) -> Path:
@@ -115,7 +131,7 @@ def weak_noise_section(designs: Design | tuple[Design, ...], runner: Runner) -> 
         numbers[d.name] = {}
         label = f"{d.name} (Ts = {d.controller.sample_period:g} s, ff ratio {ff:.3g})"
         for name in ESTIMATORS:
-            res = runner.run(d, name)
+            res = runner.run(d, name, **weak_run_size(d, name, runner))
             if res.n_ok < MIN_STATIONARY_PATHS:
                 rows.append([label, name, "diverged", "", "", ""])
                 continue
@@ -160,7 +176,10 @@ def weak_noise_section(designs: Design | tuple[Design, ...], runner: Runner) -> 
         f"sigma_x = {lin['sigma_x_full_nm']:.3g} nm (Lyapunov, with k_I; paper's formula "
         f"{lin['sigma_x_paper_nm']:.3g} nm), sigma_v = {lin['sigma_v_paper_nm_per_s']:.3g} nm/s, "
         "mean tracking error 0. The same plant is run at two sample periods; the ff ratio is the "
-        "`sampled_lattice_feedforward` condition (needs <= 0.1).",
+        "`sampled_lattice_feedforward` condition (needs <= 0.1)."
+        + ("".join(f" `paper` at {d.name}: {weak_run_size(d, 'paper', runner)['n_paths']} paths (more than "
+                   f"{FAST_SAMPLES:g} samples per path, each with the loop's root solve)."
+                   for d in designs if weak_run_size(d, "paper", runner))),
         "",
         md_table(
             ["design", "estimator", "sigma_x [nm]", "sigma_x / linear", "mean error [nm]",
