@@ -7,7 +7,6 @@ its row, and bad input must exit 2 with one line.
 
 import json
 import re
-from pathlib import Path
 
 import pytest
 
@@ -256,19 +255,24 @@ def test_reproduce_bad_design_file_exits_2(capsys, tmp_path):
 
 def test_works_section_from_a_design_file(tmp_path):
     from nanofb import load_design
-    from nanofb.report._works_section import works_section
+    from nanofb.design import spec_limits
+    from nanofb.report._works_section import DEFAULT_DESIGN_FILE, works_section
     from nanofb.validate import Runner, RunSettings, validate_design
 
     runner = Runner(RunSettings(n_paths=3, t_end=1.0, seed=1, progress=False))
     figures = {}
-    md, numbers = works_section(Path("examples/weak-noise.toml"), runner, tmp_path, figures)
-    design = load_design("examples/weak-noise.toml")
+    md, numbers = works_section(DEFAULT_DESIGN_FILE, runner, tmp_path, figures)
+    design = load_design(DEFAULT_DESIGN_FILE)
     assert numbers["design"] == design.name and numbers["check"] == check_design(design).to_dict()
-    val = validate_design(design, controller=numbers["estimator"], n_paths=3, t_end=1.0, seed=1,
-                          corners=False, progress=False)
+    assert numbers["estimator"] == design.controller.estimator
+    val = validate_design(design, n_paths=3, seed=1, corners=False, progress=False)
     assert numbers["validate_all_passed"] == val.all_passed
     assert [c["name"] for c in numbers["validate"]] == [c.name for c in val.check.conditions]
     assert figures["works"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and "](works.png)" in md
     assert len(numbers["runs"]) == 4  # the design and the paper's, on its plant and at the paper's noise
+    limits = spec_limits(PRESETS["paper-feedback"])
+    assert numbers["limits"] == limits.to_dict()
+    assert all(f"- {line}" in md for line in limits.lines())
     none_md, none_numbers = works_section(None, runner, tmp_path, {})
-    assert none_numbers == {"design": None} and "No design file" in none_md
+    assert none_numbers["design"] is None and "No design file" in none_md
+    assert none_numbers["limits"] == limits.to_dict()

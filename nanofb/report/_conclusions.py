@@ -114,14 +114,28 @@ def _sampled(extra: dict) -> str:
     )
 
 
-def _works(works: dict[str, Any]) -> str:
-    if works.get("design") is None:
+def _limits(works: dict[str, Any]) -> str:
+    lim = works.get("limits") or {}
+    if lim.get("feasible", True) or not lim.get("limits"):
         return ""
+    first = lim["limits"][0]
+    return (f"at the paper's noise the analysis finds no causal design that meets the spec, limited by "
+            f"{first['limited_by']} (needed {first['limited_by']} <= {first['needed']:.3g} "
+            f"{first['needed_unit']})")
+
+
+def _works(works: dict[str, Any]) -> str:
+    limits = _limits(works)
+    if works.get("design") is None:
+        return f"No validated design file was given; {limits}." if limits else ""
     verdict = "passes" if works["validate_all_passed"] else "does not pass"
-    return (
-        f"The design `{works['design']}` ({works['estimator']} estimator) {verdict} `nanofb validate` on "
-        "its own plant at the report's size."
-    )
+    runs = works.get("runs", {})
+    own = next((v for k, v in runs.items() if k.startswith("its plant") and k.endswith("this design")), {})
+    err = f" (mean error {own['mean_error_nm']:.2g} nm)" if "mean_error_nm" in own else ""
+    text = (f"The design `{works['design']}` ({works['estimator']} estimator) {verdict} `nanofb validate` "
+            "on its "
+            f"own plant{err}")
+    return text + (f", but {limits}." if limits else ".")
 
 
 def conclusions(

@@ -17,6 +17,8 @@ from .._design_file import load_design
 from .._params import Design
 from .._presets import PRESETS
 from ..check import check_design
+from ..design import LimitReport, spec_limits
+from ..sim import design_controller
 from ..validate import Runner, stick_slip, validate_design
 from . import _figures
 from ._markdown import check_md, md_table
@@ -59,6 +61,17 @@ def _at_paper_noise(design: Design) -> Design:
     return replace(design, plant=replace(design.plant, D_xi=D), name=f"{design.name}@paper-Dxi")
 
 
+def limits_md(design: Design) -> tuple[list[str], LimitReport]:
+    """Why no design meets the spec on ``design``'s plant (:func:`nanofb.design.spec_limits`), as Markdown."""
+    rep = spec_limits(design)
+    verdict = ("the analysis predicts that a design in the search box meets the spec" if rep.feasible else
+               "the analysis predicts that **no** causal design in the search box meets the spec")
+    lines = [f"On the plant of `{design.name}` (D_xi = {design.plant.D_xi:g} nN^2 s, D_eta = "
+             f"{design.plant.D_eta:g} nN^2 s; `nanofb.design.spec_limits`, analysis only) {verdict}:", ""]
+    lines += [f"- {line}" for line in rep.lines()] + [""]
+    return lines, rep
+
+
 def works_section(
     path: Path | None, runner: Runner, out: Path, figures: dict[str, Path]
 ) -> tuple[str, dict[str, Any]]:
@@ -81,13 +94,16 @@ def works_section(
     (str, dict)
         Markdown and the numbers (``design``, ``estimator``, ``check``, ``validate``, ``runs``).
     """
-    head = ['<a id="works"></a>', "## What works", ""]
+    limits, rep = limits_md(PRESETS["paper-feedback"])
+    head = ['<a id="works"></a>', "## What works", "", "### Why no design works at the paper's noise", "",
+            *limits]
     if path is None:
         head.append(
             f"No design file: `{DEFAULT_DESIGN_FILE}` is not in this checkout; "
             "`nanofb reproduce --design FILE` shows a design here."
         )
-        return "\n".join(head) + "\n", {"design": None}
+        return "\n".join(head) + "\n", {"design": None, "limits": rep.to_dict()}
+    head += ["### A validated design", ""]
     design = load_design(path)
     est = design_estimator(design)
     c = design.controller
@@ -95,25 +111,25 @@ def works_section(
     chk = check_design(design)
     val = validate_design(
         design,
-        controller=est,
+        controller=None,
         n_paths=s.n_paths,
-        t_end=s.t_end,
         seed=s.seed,
         corners=False,
         progress=runner.progress,
         force=s.force,
     )
+    ctrl = design_controller(**c.choice())  # the design's estimator with its options
     paper = _paper_controller_on(design)
     t_hot = min(s.t_end, PAPER_NOISE_T_END)
     size = {"n_paths": min(DESIGN_RUN["n_paths"], s.n_paths), "t_end": min(DESIGN_RUN["t_end"], s.t_end)}
     hot = {"n_paths": size["n_paths"], "t_end": min(size["t_end"], t_hot)}
     columns: dict[str, dict[str, Any]] = {
         f"its plant (D_xi = {design.plant.D_xi:.3g})": {
-            "this design": runner.run(design, est, **size),
+            "this design": runner.run(design, ctrl, **size),
             "paper's design": runner.run(paper, "paper"),
         },
         f"paper's noise (D_xi = {PRESETS['paper-feedback'].plant.D_xi:g})": {
-            "this design": runner.run(_at_paper_noise(design), est, **hot),
+            "this design": runner.run(_at_paper_noise(design), ctrl, **hot),
             "paper's design": runner.run(PRESETS["paper-feedback"], "paper"),  # the report's own run
         },
     }
@@ -124,7 +140,8 @@ def works_section(
             d = design if label == "this design" else paper if own else PRESETS["paper-feedback"]
             if res.n_ok < 3:
                 rows.append(
-                    [col, label, "every path stopped" if res.n_ok == 0 else f"{res.n_ok} paths", "", ""]
+                    [col, label, ("every path stopped: " if res.n_ok == 0 else f"{res.n_ok} paths: ")
+                     + ", ".join(f"{k} {v}" for k, v in sorted(res.status_counts().items())), "", ""]
                 )
                 numbers_runs[f"{col} / {label}"] = {"status": res.status_counts()}
                 continue
@@ -176,7 +193,8 @@ def works_section(
         "",
         check_md(chk),
         "",
-        f"`nanofb validate` ({s.n_paths} paths x {s.t_end:g} s, seed {s.seed}, no corners): "
+        f"`nanofb validate` against the design's spec ({s.n_paths} paths, seed {s.seed}, its default "
+        "duration, no corners): "
         f"{'**all pass**' if val.all_passed else '**not all pass**'}.",
         "",
         md_table(["condition", "lhs", "rhs", "unit", "result", "what"], val_rows),
@@ -192,6 +210,7 @@ def works_section(
         "",
     ]
     numbers = {
+        "limits": rep.to_dict(),
         "design": design.name,
         "file": str(path),
         "estimator": est,
