@@ -254,10 +254,14 @@ def _parse_choice(raw: Any, choices: tuple[str, ...] | str, key: str) -> Any:
     return raw
 
 
+#: Internal units written under the README's name: the same number (1 nN/nm = 1 N/m exactly).
+_WRITTEN_AS = {"nN/nm": "N/m", "nN/(nm*s)": "N/(m*s)"}
+
+
 def _fmt(value: Any, unit: str) -> Any:
     if isinstance(value, bool | str):
         return value
-    return float(value) if unit == "1" else f"{value!r} {unit}"
+    return float(value) if unit == "1" else f"{value!r} {_WRITTEN_AS.get(unit, unit)}"
 
 
 def _comment_line(line: str) -> str:
