@@ -5,11 +5,9 @@ equal the one-process run bit for bit, whatever the chunk size.
 """
 
 import json
-import logging
 import subprocess
 import sys
 
-import distributed
 import numpy as np
 import pytest
 import xarray as xr
@@ -21,15 +19,6 @@ from nanofb.sim import _dask as sim_dask
 
 WN = PRESETS["weak-noise"]
 PN = PRESETS["paper-feedback"]
-
-
-@pytest.fixture(scope="module")
-def client():
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                       dashboard_address=":0", silence_logs=logging.ERROR)
-    with distributed.Client(cluster) as c:
-        yield c
-    cluster.close()
 
 
 def _same(a: xr.Dataset, b: xr.Dataset) -> None:

@@ -5,14 +5,12 @@ process (SIGINT and SIGKILL) and rerunning the same command.
 """
 
 import json
-import logging
 import os
 import signal
 import subprocess
 import sys
 import time
 
-import distributed
 import numpy as np
 import pytest
 import xarray as xr
@@ -32,15 +30,6 @@ GRID = dict(x=SweepAxis.range("controller.k_x", 0.5, 8.0, 3, log=True),
             controller="paper", n_paths=6, t_end=0.05, seed=5)
 CLI = ["sweep", "preset:paper-feedback", "--x", "controller.k_x:0.5:8:3", "--y", "controller.k_I:1e-2:1e11:3",
        "--log", "--controller", "paper", "--paths", "6", "--t-end", "0.05", "--seed", "5", "--no-progress"]
-
-
-@pytest.fixture(scope="module")
-def client():
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                       dashboard_address=":0", silence_logs=logging.ERROR)
-    with distributed.Client(cluster) as c:
-        yield c
-    cluster.close()
 
 
 @pytest.fixture(scope="module")
