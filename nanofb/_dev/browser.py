@@ -9,6 +9,7 @@ browser-screenshot`` what they need: the rendered check table, the widget images
 
 from __future__ import annotations
 
+import json
 import os
 import secrets
 import shutil
@@ -191,17 +192,21 @@ class LabSession:
         """Open the notebook, wait for its kernel, run every cell and wait until all have run."""
         url = f"http://127.0.0.1:{self.port}/lab/tree/{self.notebook.name}?token={self.token}&reset"
         self.driver.get(url)
+        # the notebook panel by its title: JupyterLab 4.7 leaves ``shell.currentWidget`` null in a
+        # headless window that never takes focus, so the panel is found and activated explicitly
+        panel = ("const w = Array.from(window.jupyterapp.shell.widgets('main')).find("
+                 f"p => p.sessionContext && p.title.label === {json.dumps(self.notebook.name)});")
         self.wait("JupyterLab to start", lambda: self.js(
-            "return !!(window.jupyterapp && window.jupyterapp.shell.currentWidget && "
-            "window.jupyterapp.shell.currentWidget.sessionContext)"))
+            "if (!(window.jupyterapp && window.jupyterapp.shell)) return false;" + panel + "return !!w;"))
+        self.js(panel + "window.jupyterapp.shell.activateById(w.id);")
         self.wait("the kernel", lambda: self.js(
-            "const w = window.jupyterapp.shell.currentWidget;"
-            "return w.sessionContext.session && w.sessionContext.session.kernel && "
+            panel + "return w.sessionContext.session && w.sessionContext.session.kernel && "
             "w.sessionContext.session.kernel.status === 'idle';"))
-        self.js("window.jupyterapp.shell.collapseLeft(); window.jupyterapp.shell.collapseRight();"
+        self.js("window.jupyterapp.shell.collapseLeft(); window.jupyterapp.shell.collapseRight();" + panel +
+                "window.jupyterapp.shell.activateById(w.id);"
                 "window.jupyterapp.commands.execute('notebook:run-all-cells');")
         self.wait("every cell to run", lambda: self.js(
-            "const w = window.jupyterapp.shell.currentWidget; const cells = w.content.widgets;"
+            panel + "const cells = w.content.widgets;"
             "const code = cells.filter(c => c.model.type === 'code');"
             "return w.sessionContext.session.kernel.status === 'idle' && code.length > 0 && "
             "code.every(c => c.model.executionCount !== null);"), timeout=max(self.timeout, 120.0))
