@@ -7,6 +7,8 @@ Sections (``--only`` selects some):
             and simulated second, and the wall time; runs whose base steps exceed a budget are cut
             to a shorter ``t_end`` (one sample, ``Ts = t_end``) and scaled. Also the refinement at
             ``dt = Ts/10`` with each criterion switched off in turn (which one fires).
+``map``     the default step and the wall time per path and simulated second on a half-decade grid
+            of ``D_xi`` (open loop, both presets): where between the decades the cost peaks.
 ``wp``      work-precision of today's kernel: for each ``D_xi``, open loop on both presets and the
             ``paper`` controller on ``paper-feedback``, step halving on one Brownian path (same
             ``brownian_dt`` and seed) until sigma_x changes by less than ``--conv``; the error of
@@ -17,7 +19,7 @@ Sections (``--only`` selects some):
 Open-loop runs start in steady sliding (``x0 = -F*/k_c``, ``F*`` the operating force of
 ``nanofb.sim._step_choice.operating_force``); statistics over the second half of each run.
 
-Run: ``python benchmarks/bench_noise_range.py [--only before wp] [--quick] [--json out.json]``.
+Run: ``python benchmarks/bench_noise_range.py [--only before map wp] [--quick] [--json out.json]``.
 """
 
 from __future__ import annotations
@@ -136,6 +138,36 @@ def before(quick: bool, rev: str) -> None:
     OUT["before"] = {"rev": rev, "rows": rows, "criteria_at_Ts_over_10": crit, "after": after}
 
 
+def cost_map(quick: bool) -> None:
+    """Default step and wall time per path and simulated second on a half-decade grid of ``D_xi``.
+
+    The grid of the target (decades) misses the worst point: just above the averaging boundary
+    (``tau_v <= separation * position``) the ``hot`` step resolves the shortest ``tau_v``.
+    """
+    import numba
+
+    rows = []
+    grid = [10.0 ** (e / 2) for e in range(-12, -3)]  # 1e-6 .. 1e-2
+    for label, preset, _ in CASES[:2]:
+        for D in grid:
+            d = design(preset, D, "open-loop")
+            Ts = 2.5e-4
+            ch = choose_step(d, Ts)
+            T = min(0.05, 2e5 * ch.dt) / (4 if quick else 1)
+            T = Ts * max(1, round(T / Ts))
+            _run(d, "open-loop", t_end=Ts, n_paths=2, seed=9, Ts=Ts)  # compile / warm
+            r, w = _run(d, "open-loop", t_end=T, n_paths=2, seed=1, Ts=Ts)
+            c = _counts(r, T)
+            sep = ch.timescale("velocity") / ch.timescale("position")
+            rows.append({"case": label, "D_xi": D, "regime": ch.regime, "dt_s": ch.dt,
+                         "tau_v_over_position": sep, "t_end_s": T, "wall_per_path_per_s": w / 2 / T,
+                         "threads": numba.get_num_threads(), **c})
+            print(f"[map] {label:20s} D {D:7.1e}: {ch.regime:14s} tau_v/position {sep:6.3g} "
+                  f"dt {ch.dt:.3g} s, {c['steps'] + c['splits']:.3g} path-steps/s, "
+                  f"{w / 2 / T:.3g} s wall /path/s", flush=True)
+    OUT["map"] = rows
+
+
 def _var_per_path(r, window):
     t = r.ds.time.values
     e = r.ds.x.values[:, (t >= window[0] - 1e-12) & (t <= window[1] + 1e-12)]
@@ -241,6 +273,8 @@ def main() -> None:
                       "load_before": os.getloadavg()[0]}
     if "before" in args.only:
         before(args.quick, args.rev)
+    if "map" in args.only:
+        cost_map(args.quick)
     if "wp" in args.only:
         wp(args.quick, args.conv)
     OUT["machine"]["load_after"] = os.getloadavg()[0]

@@ -54,6 +54,9 @@ FP_VR, FP_VRPM, FP_LK, FP_INVM, FP_KA, FP_SM = 25, 26, 27, 28, 29, 30
 OK, FAIL_VNONPOS, FAIL_NONFINITE, FAIL_DIVERGED, FAIL_NEWTON = 0, 1, 2, 3, 4
 TWO_PI = 2.0 * math.pi
 _INV_PI = 1.0 / math.pi
+#: Velocity spreads ``D_xi/(2 m (|F(V)| + F_f1))`` (the Coulomb-like width of the law ``p(v | F)``)
+#: within which a non-stiff step's velocity counts as thermalized and may be averaged.
+THERMAL_SPREADS = 8.0
 # friction chord of the non-stiff exponential step (see step_inertial_exp)
 FMEAN_TRAPEZOID, FMEAN_PATH, FMEAN_BRIDGE = 1, 2, 3
 
@@ -272,7 +275,10 @@ def step_inertial_exp(x, v, t, h, dW, u_mid, code, fp, fmode):
         if ok and stiff:
             return _finish(x, v, h, dW, Vs + shift, Fext - Fs - cs * (v - Vs - shift), kc + lk, cs, False,
                            code, fp)
-        if not ok and avg:
+        # a non-stiff step is averaged only for a thermalized velocity: a deterministic transient
+        # (the ring-down after a slip) is far outside the law and must be integrated, not replaced
+        if not ok and avg and (stiff or abs(v - Vs) <= THERMAL_SPREADS * sig * sig / (
+                2.0 * m * (abs(Fs) + F1))):
             return _averaged(x, v, h, dW, Fext, lk, fp)
         if not ok and stiff:
             # the noise spreads the velocity beyond the range where friction is
