@@ -36,6 +36,8 @@ os.environ.setdefault("NANOFB_NO_PROGRESS", "1")
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 
+import numba  # noqa: E402
+
 import nanofb.sim._ensemble as ens  # noqa: E402
 from nanofb import PRESETS, Initial  # noqa: E402
 from nanofb.sim import StepControl, simulate  # noqa: E402
@@ -144,8 +146,6 @@ def cost_map(quick: bool) -> None:
     The grid of the target (decades) misses the worst point: just above the averaging boundary
     (``tau_v <= separation * position``) the ``hot`` step resolves the shortest ``tau_v``.
     """
-    import numba
-
     rows = []
     grid = [10.0 ** (e / 2) for e in range(-12, -3)]  # 1e-6 .. 1e-2
     for label, preset, _ in CASES[:2]:
@@ -267,8 +267,6 @@ def main() -> None:
     ap.add_argument("--conv", type=float, default=0.003, help="relative sigma_x change that ends halving")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
-    import numba
-
     OUT["machine"] = {"cpus": os.cpu_count(), "numba_threads": numba.get_num_threads(),
                       "load_before": os.getloadavg()[0]}
     if "before" in args.only:
