@@ -53,7 +53,7 @@ def _surrogate(P, T, h, x0, v0, kc, F2, a, vs, MU, VAR, TAU, F_lo, dF, seed, nsa
     for ip in numba.prange(P):
         np.random.seed(seed + ip)  # one stream per path, whatever the thread count
         x, v = x0, v0
-        out[ip, 0] = x - 0.0
+        out[ip, 0] = x
         for k in range(n):
             t = k * h
             F = kc * (vs * (t + 0.5 * h) - x) - F2 * math.sin(2 * math.pi * x / a)
