@@ -21,9 +21,9 @@ from typing import Any
 
 import tomli_w
 
+from . import _schema
 from ._io import atomic_write_text
 from ._params import (
-    UNITS,
     ControllerParams,
     Design,
     DesignError,
@@ -32,7 +32,6 @@ from ._params import (
     Plant,
     Spec,
     Uncertainty,
-    square_of_decimal,
 )
 from ._quantity import _show, parse_quantity
 from ._ranges import check_ranges
@@ -50,21 +49,13 @@ _SECTIONS: dict[str, type] = {
 }
 _REQUIRED = ("plant", "motion", "controller")
 
-#: Accepted keys per section with their internal unit (any unit of the same
-#: dimension is accepted). ``sqrt_D_xi`` / ``sqrt_D_eta`` [nN s**0.5] are
-#: alternatives to ``D_xi`` / ``D_eta``.
-#: Keys that are not quantities: a string from a list of choices, or a TOML boolean ("bool").
-CHOICE_KEYS: dict[tuple[str, str], tuple[str, ...] | str] = {
-    ("controller", "estimator"): ("paper", "direct", "kalman"),
-    ("controller", "feedforward"): "bool",
-    ("spec", "stick_slip"): ("forbid", "allow"),
-    ("spec", "robust"): "bool",
-}
-ACCEPTED_KEYS: dict[str, dict[str, str]] = {
-    sec: {f.name: UNITS.get(f.name, "choice") for f in fields(cls)} for sec, cls in _SECTIONS.items()
-}
-ACCEPTED_KEYS["plant"]["sqrt_D_xi"] = "nN*s**0.5"
-ACCEPTED_KEYS["plant"]["sqrt_D_eta"] = "nN*s**0.5"
+#: Keys that are not quantities: a string from a list of choices, or a TOML boolean ("bool")
+#: (a view of :mod:`nanofb._schema`).
+CHOICE_KEYS: dict[tuple[str, str], tuple[str, ...] | str] = _schema.CHOICES
+#: Accepted keys per section with their internal unit (any unit of the same dimension is
+#: accepted; ``"choice"`` for a choice or boolean), aliases included: ``sqrt_D_xi`` /
+#: ``sqrt_D_eta`` [nN s**0.5] are alternatives to ``D_xi`` / ``D_eta`` (:mod:`nanofb._schema`).
+ACCEPTED_KEYS: dict[str, dict[str, str]] = _schema.ACCEPTED_KEYS
 
 #: Largest design file read (a design is well under 4 KiB).
 MAX_FILE_BYTES = 1 << 20
@@ -203,42 +194,60 @@ def _from_dict(doc: dict[str, Any], default_name: str) -> Design:
     for sec in _REQUIRED:
         if sec not in doc:
             raise DesignError(sec, "missing section")
-    parts: dict[str, Any] = {}
-    for sec, cls in _SECTIONS.items():
+    parsed: dict[str, dict[str, Any]] = {}
+    given: dict[str, list[tuple[_schema.Key, _schema.Alias, float]]] = {}  # aliases as written
+    for sec in _SECTIONS:
         if sec not in doc:
             continue
         table = doc[sec]
         if not isinstance(table, dict):
             raise DesignError(sec, "must be a table")
-        accepted = ACCEPTED_KEYS[sec]
-        values: dict[str, float] = {}
-        for key, raw in table.items():
-            if key not in accepted:
-                raise DesignError(
-                    f"{sec}.{key}", f"unknown key (accepted: {', '.join(sorted(accepted))})"
-                )
-            if (sec, key) in CHOICE_KEYS:
-                values[key] = _parse_choice(raw, CHOICE_KEYS[(sec, key)], f"{sec}.{key}")
-                continue
-            val = parse_quantity(raw, accepted[key], f"{sec}.{key}")
-            if key.startswith("sqrt_"):
-                base = key[5:]
-                if base in table:
-                    raise DesignError(f"{sec}.{key}", f"give either {key} or {base}, not both")
-                if val < 0:
-                    raise DesignError(f"{sec}.{key}", "must be >= 0")
-                values[base] = square_of_decimal(val)  # "0.1" squares to 0.01, not 0.010000000000000002
-            else:
-                values[key] = val
+        parsed[sec], given[sec] = _parse_section(sec, table)
+    context = {k: v for values in parsed.values() for k, v in values.items() if isinstance(v, float)}
+    parts: dict[str, Any] = {}
+    for sec, cls in _SECTIONS.items():
+        if sec not in parsed:
+            continue
+        values = parsed[sec]
+        for base, alt, val in given[sec]:
+            values[base.name] = alt.to_base(val, context)  # "0.1" squares to 0.01, not 0.010000000000000002
         required = [
             f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING
         ]
         for key in required:
             if key not in values:
-                alt = f" (or sqrt_{key})" if f"sqrt_{key}" in accepted else ""
+                alts = [a.name for a in _schema.key(key).aliases] if key in _schema.UNITS else []
+                alt = f" (or {' or '.join(alts)})" if alts else ""
                 raise DesignError(f"{sec}.{key}", f"missing key{alt}")
         parts[sec] = cls(**values)
     return Design(name=name, **parts)
+
+
+def _parse_section(sec: str, table: dict[str, Any]
+                   ) -> tuple[dict[str, Any], list[tuple[_schema.Key, _schema.Alias, float]]]:
+    """The values of one section by the schema: quantities and choices, and the aliases given."""
+    accepted = ACCEPTED_KEYS[sec]
+    values: dict[str, Any] = {}
+    aliases: list[tuple[_schema.Key, _schema.Alias, float]] = []
+    for key, raw in table.items():
+        if key not in accepted:
+            raise DesignError(f"{sec}.{key}", f"unknown key (accepted: {', '.join(sorted(accepted))})")
+        if (sec, key) in CHOICE_KEYS:
+            values[key] = _parse_choice(raw, CHOICE_KEYS[(sec, key)], f"{sec}.{key}")
+            continue
+        val = parse_quantity(raw, accepted[key], f"{sec}.{key}")
+        found = _schema.alias(key)
+        if found is None:
+            values[key] = val
+            continue
+        base, alt = found
+        others = [n for n in (base.name, *(a.name for a in base.aliases)) if n != key and n in table]
+        if others:
+            raise DesignError(f"{sec}.{key}", f"give either {key} or {others[0]}, not both")
+        if alt.sign == "nonnegative" and val < 0 or alt.sign == "positive" and not val > 0:
+            raise DesignError(f"{sec}.{key}", f"must be {'>= 0' if alt.sign == 'nonnegative' else '> 0'}")
+        aliases.append((base, alt, val))
+    return values, aliases
 
 
 def _parse_choice(raw: Any, choices: tuple[str, ...] | str, key: str) -> Any:
@@ -254,14 +263,13 @@ def _parse_choice(raw: Any, choices: tuple[str, ...] | str, key: str) -> Any:
     return raw
 
 
-#: Internal units written under the README's name: the same number (1 nN/nm = 1 N/m exactly).
-_WRITTEN_AS = {"nN/nm": "N/m", "nN/(nm*s)": "N/(m*s)"}
-
-
-def _fmt(value: Any, unit: str) -> Any:
+def _fmt(value: Any, name: str) -> Any:
+    """A field's TOML value: a choice or boolean as is, a pure number as a float, else the number
+    in the key's file unit (:data:`nanofb._schema.FILE_UNITS`, the same number as the internal one)."""
     if isinstance(value, bool | str):
         return value
-    return float(value) if unit == "1" else f"{value!r} {_WRITTEN_AS.get(unit, unit)}"
+    unit = _schema.FILE_UNITS[name]
+    return float(value) if unit == "1" else f"{value!r} {unit}"
 
 
 def _comment_line(line: str) -> str:
@@ -296,7 +304,7 @@ def design_to_toml(design: Design, comment: str | None = None) -> str:
         if obj is None:
             continue
         skip = defaults.get(sec, {})
-        doc[sec] = {key: _fmt(value, UNITS.get(key, "1")) for key, value in asdict(obj).items()
+        doc[sec] = {key: _fmt(value, key) for key, value in asdict(obj).items()
                     if value is not None and not (key in skip and skip[key] == value)}
     head = [_comment_line(c) for c in comment.splitlines()] if comment else []
     text = "\n".join(head + [""] if head else []) + tomli_w.dumps(doc)

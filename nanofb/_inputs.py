@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import _schema
 from ._design_file import load_design, parse_quantity
 from ._params import Design, DesignError, as_internal, is_quantity
 from ._presets import preset
@@ -123,14 +124,13 @@ class GainAxis:
             raise InputError(option or self.name, f"values must be {self.rule}")
 
 
-#: The gain axes by name, in their usual order (``k_x``, ``k_I``, ``T``, ``gamma_ft``). Every
-#: default range spans several decades (the paper's nominal bound on ``k_I`` is 4e10 N/(m*s)
-#: while its example uses 1), so all four are logarithmic.
+#: The gain axes by name, in their usual order (``k_x``, ``k_I``, ``T``, ``gamma_ft``): the region
+#: axes of :mod:`nanofb._schema`, with their file units, spans and sign rules. Every default range
+#: spans several decades (the paper's nominal bound on ``k_I`` is 4e10 N/(m*s) while its example
+#: uses 1), so all four are logarithmic.
 GAIN_AXES: dict[str, GainAxis] = {
-    "k_x": GainAxis("k_x", "N/m", 1e-2, 1e4),
-    "k_I": GainAxis("k_I", "N/(m*s)", 1e-3, 1e13),
-    "T": GainAxis("T", "s", 1e-4, 1e1, positive=True),
-    "gamma_ft": GainAxis("gamma_ft", "1/s", 1e-3, 1e3, tex=r"$\gamma_{ft}$"),
+    k.name: GainAxis(k.name, k.file_unit, *k.span, positive=k.sign == "positive", tex=k.tex)
+    for k in _schema.KEYS if "region" in k.axes and k.span is not None
 }
 
 

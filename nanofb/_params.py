@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field, fields, replace
-from decimal import Decimal, localcontext
 from typing import Any
+
+from . import _schema
+from ._schema import square_of_decimal
 
 __all__ = [
     "UNITS",
@@ -33,56 +35,8 @@ __all__ = [
     "is_quantity",
 ]
 
-#: Internal unit of every parameter (a pint expression).
-UNITS: dict[str, str] = {
-    # plant
-    "k_c": "nN/nm",
-    "m": "kg",
-    "F_f0": "nN",
-    "F_f1": "nN",
-    "F_f2": "nN",
-    "v_1": "nm/s",
-    "a": "nm",
-    "D_xi": "nN**2*s",
-    "D_eta": "nN**2*s",
-    # motion
-    "v_star": "nm/s",
-    # controller
-    "k_x": "nN/nm",
-    "k_I": "nN/(nm*s)",
-    "T": "s",
-    "Ts": "s",
-    "gamma_ft": "1/s",
-    # controller choice (estimator options)
-    "lowpass_tau": "s",
-    "kalman_design_phase": "rad",
-    "kalman_disturbance": "nN**2/s",
-    # spec
-    "sigma_x_max": "nm",
-    "mean_error_max": "nm",
-    "stick_slip_threshold": "1",
-    "Ts_min": "s",
-    "k_x_min": "nN/nm",
-    "k_x_max": "nN/nm",
-    "k_I_min": "nN/(nm*s)",
-    "k_I_max": "nN/(nm*s)",
-    "T_min": "s",
-    "T_max": "s",
-    "gamma_ft_min": "1/s",
-    "gamma_ft_max": "1/s",
-    # uncertainty
-    "Dk_c": "nN/nm",
-    "DF_f0": "nN",
-    "DF_f1": "nN",
-    "DF_f2": "nN",
-    "Dv_1": "nm/s",
-    "Da": "nm",
-    "Dphi": "rad",
-    # initial conditions
-    "x0": "nm",
-    "v0": "nm/s",
-    "dxhat0": "nm",
-}
+#: Internal unit of every parameter (a pint expression): a view of :mod:`nanofb._schema`.
+UNITS: dict[str, str] = _schema.UNITS
 
 #: SI unit for each internal unit, with the factor internal -> SI.
 _SI: dict[str, tuple[str, float]] = {
@@ -192,17 +146,6 @@ def integer_ratio(value: float, unit: float) -> int | None:
     return k if k >= 1 and abs(n - k) <= 1e-9 * max(n, 1.0) else None
 
 
-def square_of_decimal(value: float) -> float:
-    """``value**2`` computed on the shortest decimal that prints ``value``, rounded once.
-
-    ``sqrt_D_xi = "0.1 nN*s**0.5"`` then gives ``D_xi = 0.01`` exactly as written, not the
-    float product ``0.1 * 0.1 = 0.010000000000000002``.
-    """
-    with localcontext() as ctx:
-        ctx.prec = 50
-        return float(Decimal(repr(float(value))) ** 2)
-
-
 def is_quantity(value: Any) -> bool:
     """Whether ``value`` is a pint Quantity (duck-typed: this layer does not import pint)."""
     return all(hasattr(value, a) for a in ("magnitude", "units", "dimensionality", "to"))
@@ -240,10 +183,15 @@ def as_internal(value: Any, unit: str, key: str) -> Any:
     return float(magnitude)
 
 
-def _check(obj: Any, section: str, rules: dict[str, str]) -> None:
-    """Validate float fields of a dataclass: pint Quantities converted, finite and by rule."""
+def _check(obj: Any, section: str) -> None:
+    """Validate the number fields of a dataclass by the schema's sign rules (:mod:`nanofb._schema`).
+
+    pint Quantities are converted to the internal unit; every value must be finite and obey its
+    key's sign rule. An optional field (default ``None``) left at ``None`` is not checked.
+    """
+    rules = _schema.SIGN_RULES[section]
     for f in fields(obj):
-        if f.name not in rules:
+        if f.name not in rules or (f.default is None and getattr(obj, f.name) is None):
             continue
         key = f"{section}.{f.name}"
         value = as_internal(getattr(obj, f.name), UNITS[f.name], key)
@@ -294,21 +242,7 @@ class Plant:
     D_eta: float
 
     def __post_init__(self) -> None:
-        _check(
-            self,
-            "plant",
-            {
-                "k_c": "positive",
-                "m": "positive",
-                "F_f0": "any",
-                "F_f1": "positive",
-                "F_f2": "nonnegative",
-                "v_1": "positive",
-                "a": "positive",
-                "D_xi": "nonnegative",
-                "D_eta": "nonnegative",
-            },
-        )
+        _check(self, "plant")
 
 
 @dataclass(frozen=True)
@@ -318,18 +252,18 @@ class Motion:
     v_star: float
 
     def __post_init__(self) -> None:
-        _check(self, "motion", {"v_star": "positive"})
+        _check(self, "motion")
 
 
 #: Estimators a design may choose (``controller.estimator``). ``ideal`` and ``analysis`` are
 #: labelled idealizations (not realizable): simulate/validate controller choices, never a design's.
-DESIGN_ESTIMATORS = ("paper", "direct", "kalman")
+DESIGN_ESTIMATORS: tuple[str, ...] = _schema.key("estimator").choices
 
 #: ``spec.stick_slip`` values.
-STICK_SLIP_CHOICES = ("forbid", "allow")
+STICK_SLIP_CHOICES: tuple[str, ...] = _schema.key("stick_slip").choices
 
 #: The controller fields that are gains/filter numbers (the rest choose the estimator).
-_GAIN_FIELDS = ("k_x", "k_I", "T", "gamma_ft", "Ts")
+_GAIN_FIELDS = _schema.GAIN_NAMES
 
 
 @dataclass(frozen=True)
@@ -378,14 +312,7 @@ class ControllerParams:
     kalman_disturbance: float | None = None
 
     def __post_init__(self) -> None:
-        rules = {"k_x": "nonnegative", "k_I": "nonnegative", "T": "positive", "gamma_ft": "nonnegative"}
-        if self.Ts is not None:
-            rules["Ts"] = "positive"
-        for key, rule in (("lowpass_tau", "positive"), ("kalman_design_phase", "any"),
-                          ("kalman_disturbance", "positive")):
-            if getattr(self, key) is not None:
-                rules[key] = rule
-        _check(self, "controller", rules)
+        _check(self, "controller")
         if self.Ts is not None and integer_ratio(self.T, self.Ts) is None:
             raise DesignError(
                 "controller.Ts", f"T = {self.T:g} s must be an integer multiple of Ts = {self.Ts:g} s"
@@ -478,15 +405,7 @@ class Spec:
     robust: bool | None = None
 
     def __post_init__(self) -> None:
-        rules = {"stick_slip_threshold": "positive", "Ts_min": "positive"}
-        for key, rule in (("sigma_x_max", "positive"), ("mean_error_max", "positive"),
-                          ("k_x_min", "nonnegative"), ("k_x_max", "nonnegative"),
-                          ("k_I_min", "nonnegative"), ("k_I_max", "nonnegative"),
-                          ("T_min", "positive"), ("T_max", "positive"),
-                          ("gamma_ft_min", "nonnegative"), ("gamma_ft_max", "nonnegative")):
-            if getattr(self, key) is not None:
-                rules[key] = rule
-        _check(self, "spec", rules)
+        _check(self, "spec")
         if not isinstance(self.stick_slip, str) or self.stick_slip not in STICK_SLIP_CHOICES:
             raise DesignError("spec.stick_slip", f"must be one of {', '.join(STICK_SLIP_CHOICES)}, "
                               f"got {self.stick_slip!r}")
@@ -534,7 +453,7 @@ class Uncertainty:
     Dphi: float = 0.0
 
     def __post_init__(self) -> None:
-        _check(self, "uncertainty", {f.name: "any" for f in fields(self)})
+        _check(self, "uncertainty")
 
 
 @dataclass(frozen=True)
@@ -550,10 +469,7 @@ class Initial:
     dxhat0: float = 0.0
 
     def __post_init__(self) -> None:
-        rules = {"x0": "any", "dxhat0": "any"}
-        if self.v0 is not None:
-            rules["v0"] = "positive"
-        _check(self, "initial", rules)
+        _check(self, "initial")
 
 
 @dataclass(frozen=True)

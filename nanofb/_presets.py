@@ -29,7 +29,8 @@ import json
 import math
 from dataclasses import asdict, replace
 
-from ._params import ControllerParams, Design, DesignError, Motion, Plant, Uncertainty, square_of_decimal
+from . import _schema
+from ._params import ControllerParams, Design, DesignError, Motion, Plant, Uncertainty
 
 __all__ = ["PRESETS", "PRESET_NOTES", "preset", "example_toml", "FILE_UNITS"]
 
@@ -110,19 +111,10 @@ PRESET_NOTES: dict[str, str] = {
                         "Q = 6e4 in ultra-high vacuum: the floor of a lateral-force measurement",
 }
 
-#: The unit each key is written in by :func:`example_toml` (the README's design-file units). Each
-#: converts to the internal unit by a power of ten that pint applies exactly (tested).
-FILE_UNITS: dict[str, str] = {
-    "k_c": "N/m", "m": "kg", "F_f0": "nN", "F_f1": "nN", "F_f2": "nN", "v_1": "nm/s", "a": "nm",
-    "D_xi": "nN**2*s", "D_eta": "nN**2*s", "sqrt_D_xi": "nN*s**0.5", "sqrt_D_eta": "nN*s**0.5",
-    "v_star": "nm/s", "k_x": "N/m", "k_I": "N/(m*s)", "T": "s", "Ts": "s", "gamma_ft": "1/s",
-    "Dk_c": "N/m", "DF_f0": "nN", "DF_f1": "nN", "DF_f2": "nN", "Dv_1": "nm/s", "Da": "nm", "Dphi": "rad",
-    "x0": "nm", "v0": "nm/s", "dxhat0": "nm", "lowpass_tau": "s", "kalman_design_phase": "rad",
-    "kalman_disturbance": "nN**2/s", "sigma_x_max": "nm", "mean_error_max": "nm", "Ts_min": "s",
-    "stick_slip_threshold": "1",
-    **{f"{k}_{e}": u for k, u in (("k_x", "N/m"), ("k_I", "N/(m*s)"), ("T", "s"), ("gamma_ft", "1/s"))
-       for e in ("min", "max")},
-}
+#: The unit each key is written in by :func:`example_toml` (the README's design-file units; a view
+#: of :mod:`nanofb._schema`). Each converts to the internal unit by a power of ten that pint
+#: applies exactly (tested).
+FILE_UNITS: dict[str, str] = _schema.FILE_UNITS
 
 
 def _number(value: float) -> str:
@@ -133,8 +125,9 @@ def _number(value: float) -> str:
 def _noise_line(key: str, value: float) -> str:
     """``sqrt_D = "..."`` when the square root prints exactly back to ``value``, else ``D = "..."``."""
     root = math.sqrt(value)
-    if square_of_decimal(root) == value:
-        return f'sqrt_{key} = "{_number(root)} {FILE_UNITS["sqrt_" + key]}"'
+    alt = next(a for a in _schema.key(key).aliases if a.name.startswith("sqrt_"))
+    if alt.to_base(root, {}) == value:
+        return f'{alt.name} = "{_number(root)} {alt.file_unit}"'
     return f'{key} = "{_number(value)} {FILE_UNITS[key]}"'
 
 

@@ -21,6 +21,7 @@ PACKAGE = ROOT / "nanofb"
 #: The layers, bottom up. Entries are module or package names; ``(reserved)`` ones do not
 #: exist yet (packages other work adds): they are placed so that they can land without a change.
 LAYERS: tuple[tuple[str, ...], ...] = (
+    ("nanofb._schema",),  # the design keys' schema (stdlib only), read by _params and every table of keys
     ("nanofb._version", "nanofb._params", "nanofb._io"),
     ("nanofb._config", "nanofb._ranges"),
     ("nanofb._quantity",),

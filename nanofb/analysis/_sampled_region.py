@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import _schema
 from .._params import Design
 from ..check._html import result_html
 from ..estimators import EstimatorChoice, FeedbackLaw, estimator_choice
@@ -27,16 +28,14 @@ from ._sampled_maps import continuous_max_real, frozen_maps, spectral_radius
 
 __all__ = ["SAMPLED_AXES", "SampledRegionResult", "sampled_region", "sampled_radius"]
 
-#: Design parameters that may be axes of a sampled region, with units (estimator fields may be too).
-SAMPLED_AXES = {"k_x": "N/m", "k_I": "N/(m s)", "Ts": "s", "T": "s", "gamma_ft": "1/s"}
+#: Design parameters that may be axes of a sampled region, with units (estimator fields may be too):
+#: the sampled axes of :mod:`nanofb._schema`.
+SAMPLED_AXES: dict[str, str] = _schema.SAMPLED_AXES
 _CHUNK_BYTES = 200e6
-_ESTIMATOR_UNITS = {
-    "tau": "s",
-    "design_phase": "rad",
-    "disturbance": "nN^2/s",
-    "D_xi": "nN^2 s",
-    "D_eta": "nN^2 s",
-}
+#: Units of the estimator fields, by the design key each one is (``controller.lowpass_tau`` is ``tau``).
+_ESTIMATOR_UNITS = {field: _schema.FILE_UNITS[name] for field, name in (
+    ("tau", "lowpass_tau"), ("design_phase", "kalman_design_phase"), ("disturbance", "kalman_disturbance"),
+    ("D_xi", "D_xi"), ("D_eta", "D_eta"))}
 
 
 def _est_fields(choice: EstimatorChoice) -> dict[str, Any]:

@@ -21,6 +21,7 @@ import time
 from dataclasses import replace
 from typing import Any
 
+from .. import _schema
 from .._design_file import dump_design
 from .._inputs import parse_bounds, parse_margin, parse_travel, resolve_design
 from .._params import Design
@@ -30,6 +31,9 @@ from ._validate import open_scheduler
 
 __all__ = ["register", "run"]
 
+_GAINS_TEXT = ", ".join(f"{'optionally ' if k == 'T' else ''}{k} [{_schema.FILE_UNITS[k]}]"
+                        for k in _schema.REGION_AXES)
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``design`` subcommand."""
@@ -37,7 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "design",
         help="choose gains that meet every condition of nanofb check",
         description=(
-            "Search the gains (k_x [N/m], k_I [N/(m*s)], optionally T [s], gamma_ft [1/s]) for the largest "
+            f"Search the gains ({_GAINS_TEXT}) for the largest "
             "margin over every condition of 'nanofb check' they can change, or minimize an objective "
             "subject to them; write the resulting design file. Conditions fixed by the plant are reported "
             "with what they would need."
@@ -125,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
     return 0 if result.success else 1
 
 
-_GAIN_UNITS = {"k_x": "N/m", "k_I": "N/(m*s)", "T": "s", "gamma_ft": "1/s"}
+_GAIN_UNITS = {k: _schema.FILE_UNITS[k] for k in _schema.GAIN_NAMES}
 
 
 def _edges(result: Any) -> list[str]:

@@ -11,6 +11,7 @@ import json
 import os
 import sys
 
+from .. import _schema
 from .._inputs import resolve_design
 from .._io import atomic_savefig
 from .._params import DesignError
@@ -19,11 +20,9 @@ from ._simulate import _positive, _seed
 
 __all__ = ["register", "run"]
 
-_KEYS_HELP = ("KEY is any design-file key that nanofb check accepts, as section.name (controller.k_x, "
-              "controller.k_I, controller.T, controller.Ts, controller.gamma_ft, plant.D_xi, plant.F_f2, "
-              "uncertainty.Da, ...). MIN and MAX are plain numbers in the key's internal unit (the README's "
-              "design-file table: nm, nN, s, kg; N/m for k_x, N/(m s) for k_I, nN**2*s for D_xi) or quoted "
-              "quantities with units ('plant.F_f2:0 nN:15 nN:4'). N >= 1 values, linear unless "
+_KEYS_HELP = ("KEY is any number of a design file, as section.name: " + _schema.keys_help() + ". MIN and "
+              "MAX are plain numbers in the unit shown or quoted quantities with units "
+              "('plant.F_f2:0 nN:15 nN:4'). N >= 1 values, linear unless "
               "--xlog/--ylog (or --log for both; then MIN > 0).")
 
 

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from .._params import Design, DesignError, Spec
+from .._schema import FILE_UNITS
 from ..analysis import lattice_orbit, sampled_loop
 
 __all__ = ["SearchBox", "Candidate", "Prediction", "predict", "candidates", "search_box", "SCREEN_ESTIMATORS"]
@@ -60,7 +61,8 @@ class SearchBox:
     def edges(self, cand: Candidate) -> list[str]:
         """The box edges ``cand`` lies on, with units (e.g. ``"k_x = 10000 N/m (upper bound)"``)."""
         out = []
-        for name, unit in (("k_x", "N/m"), ("k_I", "N/(m*s)")):
+        for name in ("k_x", "k_I"):
+            unit = FILE_UNITS[name]
             lo, hi = getattr(self, name)
             v = getattr(cand, name)
             if math.isclose(v, hi, rel_tol=1e-9):
@@ -96,7 +98,7 @@ class Candidate:
         """``kalman, ff off, Ts = 1e-05 s, k_x = 1000 N/m, k_I = 1e+05 N/(m*s)``."""
         ff = "on" if self.feedforward else "off"
         return (f"{self.estimator}, feed-forward {ff}, Ts = {self.Ts:.4g} s, "
-                f"k_x = {self.k_x:.4g} N/m, k_I = {self.k_I:.4g} N/(m*s)")
+                f"k_x = {self.k_x:.4g} {FILE_UNITS['k_x']}, k_I = {self.k_I:.4g} {FILE_UNITS['k_I']}")
 
 
 @dataclass(frozen=True)

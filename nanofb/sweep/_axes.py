@@ -8,14 +8,15 @@ from typing import Any
 
 import numpy as np
 
-from .._design_file import ACCEPTED_KEYS, parse_quantity
+from .. import _schema
+from .._design_file import parse_quantity
 from .._params import Design, DesignError, Uncertainty
 
 __all__ = ["SweepAxis", "parse_axis", "with_value", "key_unit", "SWEEP_KEYS"]
 
-#: Every key a sweep may vary (``section.name``, as in design files), with its internal unit.
-SWEEP_KEYS: dict[str, str] = {f"{sec}.{name}": unit for sec, keys in ACCEPTED_KEYS.items()
-                              for name, unit in keys.items()}
+#: Every key a sweep may vary (``section.name``, as in design files), with its internal unit: the
+#: quantities of :mod:`nanofb._schema` and their aliases (a choice or boolean is no axis).
+SWEEP_KEYS: dict[str, str] = _schema.SWEEP_KEYS
 
 
 def key_unit(key: str) -> str:
@@ -28,9 +29,10 @@ def key_unit(key: str) -> str:
 
 
 def _field(key: str) -> tuple[str, str]:
-    """(section, dataclass field) that ``key`` sets (``sqrt_D_xi`` sets ``D_xi``)."""
+    """(section, dataclass field) that ``key`` sets (an alias its key's: ``sqrt_D_xi`` sets ``D_xi``)."""
     sec, name = key.split(".", 1)
-    return sec, name[5:] if name.startswith("sqrt_") else name
+    found = _schema.alias(name)
+    return sec, name if found is None else found[0].name
 
 
 @dataclass(frozen=True)
@@ -150,7 +152,8 @@ def with_value(design: Design, key: str, value: float) -> Design:
     """Copy of ``design`` with ``key`` set to ``value`` (internal unit).
 
     Controller keys go through :meth:`Design.with_gains` (a new ``T`` keeps ``T/Ts`` when ``Ts``
-    is explicit); ``sqrt_D_xi`` / ``sqrt_D_eta`` set ``D = value**2``; an ``uncertainty`` key on a
+    is explicit); an alias sets its key as a design file does (``sqrt_D_xi`` / ``sqrt_D_eta`` set
+    ``D = value**2``, squared on the decimal that prints ``value``); an ``uncertainty`` key on a
     design without that section adds one. The copy validates itself.
 
     Raises
@@ -160,10 +163,12 @@ def with_value(design: Design, key: str, value: float) -> Design:
     """
     sec, name = _field(key)
     value = float(value)
-    if name != key.split(".", 1)[1]:
-        if value < 0:
-            raise DesignError(key, f"must be >= 0, got {value:g}")
-        value = value * value
+    found = _schema.alias(key.split(".", 1)[1])
+    if found is not None:
+        alt = found[1]
+        if alt.sign == "nonnegative" and value < 0 or alt.sign == "positive" and not value > 0:
+            raise DesignError(key, f"must be {'>= 0' if alt.sign == 'nonnegative' else '> 0'}, got {value:g}")
+        value = alt.to_base(value, design.values())
     if sec == "controller":
         return design.with_gains(**{name: value})
     part = design.uncertainty if sec == "uncertainty" else getattr(design, sec)

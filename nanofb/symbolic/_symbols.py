@@ -16,18 +16,20 @@ from __future__ import annotations
 
 import sympy as sp
 
+from .. import _schema
+
 __all__ = ["SYMBOLS", "PLANT_KEYS", "UNCERTAINTY_KEYS", "GAIN_KEYS", "sym", "s", "x_star", "t"]
 
 _POSITIVE = ("k_c", "m", "F_f1", "v_1", "a", "v_star", "T", "Ts")
 _NONNEGATIVE = ("F_f2", "D_xi", "D_eta", "k_x", "k_I", "gamma_ft")
 _REAL = ("F_f0", "Dk_c", "DF_f0", "DF_f1", "DF_f2", "Dv_1", "Da", "Dphi", "theta", "theta_p")
 
-#: Nominal plant parameters perturbed by the uncertainty ``D<name>``.
-PLANT_KEYS = ("k_c", "F_f0", "F_f1", "F_f2", "v_1", "a")
+#: Nominal plant parameters perturbed by the uncertainty ``D<name>`` (:mod:`nanofb._schema`).
+PLANT_KEYS = _schema.PERTURBED_KEYS
 #: Uncertainty keys (signed offsets; true = nominal + D).
-UNCERTAINTY_KEYS = ("Dk_c", "DF_f0", "DF_f1", "DF_f2", "Dv_1", "Da", "Dphi")
+UNCERTAINTY_KEYS = tuple(k.name for k in _schema.keys_of("uncertainty"))
 #: Controller parameters the designer chooses (gains, filter, sample period).
-GAIN_KEYS = ("k_x", "k_I", "T", "gamma_ft", "Ts")
+GAIN_KEYS = _schema.GAIN_NAMES
 
 SYMBOLS: dict[str, sp.Symbol] = {}
 for _name in _POSITIVE:
