@@ -4,8 +4,9 @@
   a preset name is looked up, through :func:`nanofb.preset`).
 * :data:`GAIN_AXES` -- the controller parameters a user may sweep, tune or
   design: their units, default ranges and spacing, and what values they admit.
-* :func:`parse_axis`, :func:`parse_margin`, :func:`parse_travel` -- the text and
-  number forms of those inputs.
+* :func:`parse_axis` -- the one parser of ``KEY:MIN:MAX:N`` (region, sampled region and sweep
+  axes, driven by :mod:`nanofb._schema`); :func:`parse_margin`, :func:`parse_travel` -- the text
+  and number forms of the other inputs.
 
 Every problem raises :class:`InputError` naming the keyword argument (or the
 option the caller passed as ``option``); the CLI maps keyword names to its
@@ -16,8 +17,9 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -33,6 +35,9 @@ __all__ = [
     "resolve_design",
     "GainAxis",
     "GAIN_AXES",
+    "AxisText",
+    "REGION_AXIS_UNITS",
+    "SAMPLED_AXIS_UNITS",
     "parse_axis",
     "parse_bounds",
     "parse_margin",
@@ -134,32 +139,99 @@ GAIN_AXES: dict[str, GainAxis] = {
 }
 
 
-def parse_axis(text: str, option: str = "axis") -> tuple[str, float, float, int]:
-    """Parse ``NAME:MIN:MAX:N`` (e.g. ``k_x:1:3000:240``) into ``(name, min, max, n)``.
+class AxisText(NamedTuple):
+    """A parsed ``KEY:MIN:MAX:N``: the key as given, the bounds in its internal unit, the count."""
+
+    key: str
+    lo: float
+    hi: float
+    n: int
+
+
+#: The axes of a continuous stability region (``nanofb region``), with their internal units.
+REGION_AXIS_UNITS: dict[str, str] = {name: _schema.UNITS[name] for name in _schema.REGION_AXES}
+#: The axes of a sampled-loop stability region (``nanofb region --sampled``), with their internal units.
+SAMPLED_AXIS_UNITS: dict[str, str] = {name: _schema.UNITS[name] for name in _schema.SAMPLED_AXES}
+
+
+def parse_axis(text: str, option: str = "axis", *, keys: Mapping[str, str] | None = None,
+               n_min: int = 2, n_max: int | None = 4000, check_sign: bool = True,
+               form: str = "NAME:MIN:MAX:N") -> AxisText:
+    """Parse ``KEY:MIN:MAX:N`` (e.g. ``k_x:1:3000:240``, ``plant.F_f2:0 nN:15 nN:4``): the one parser.
+
+    Parameters
+    ----------
+    text : str
+        The axis. MIN and MAX are plain numbers in the key's internal unit (the design-file unit:
+        N/m for ``k_x``) or quantities with units (``0.1 ms``), checked for dimension.
+    option : str
+        The keyword argument (or flag) every error names.
+    keys : mapping of str to str, optional
+        The keys accepted, with their internal units: default the region axes
+        (:data:`REGION_AXIS_UNITS`); :data:`SAMPLED_AXIS_UNITS` adds ``Ts``;
+        :data:`nanofb.sweep.SWEEP_KEYS` names ``section.name``. All come from :mod:`nanofb._schema`.
+    n_min, n_max : int
+        Allowed number of values (``n_max=None``: no upper limit). ``N = 1`` needs ``MIN = MAX``.
+    check_sign : bool
+        Refuse a MIN that the key's sign rule (:mod:`nanofb._schema`) does not admit.
+    form : str
+        How the axis is spelt in the messages (``NAME:MIN:MAX:N`` or ``KEY:MIN:MAX:N``).
+
+    Returns
+    -------
+    AxisText
+        ``(key, lo, hi, n)``, a named tuple.
 
     Raises
     ------
     InputError
-        Naming ``option``: wrong form, unknown axis, non-finite or reversed range, a
-        minimum the axis does not admit, or ``N`` outside ``[2, 4000]``.
+        Naming ``option``: wrong form, unknown key, a bound that is not a number or quantity of the
+        key's dimension, a non-finite or empty range, a MIN the key does not admit, or ``N`` out
+        of range.
     """
+    keys = REGION_AXIS_UNITS if keys is None else keys
     parts = text.split(":")
     if len(parts) != 4:
-        raise InputError(option, f"expected NAME:MIN:MAX:N, got {text!r}")
-    name, lo, hi, n = parts
-    if name not in GAIN_AXES:
-        raise InputError(option, f"unknown axis {name!r}; choose one of {', '.join(GAIN_AXES)}")
+        raise InputError(option, f"expected {form}, got {text!r}")
+    key, lo, hi, n = (p.strip() for p in parts)
+    if key not in keys:
+        sec = key.split(".", 1)[0] + "." if "." in key else None
+        known = [k for k in keys if sec and k.startswith(sec)] or list(keys)
+        raise InputError(option, f"unknown axis {key!r}; choose one of {', '.join(known)}")
     try:
-        lo_f, hi_f, n_i = float(lo), float(hi), int(n)
+        n_i = int(n)
     except ValueError:
-        raise InputError(option, f"MIN and MAX must be numbers and N an integer, got {text!r}") from None
-    if not (math.isfinite(lo_f) and math.isfinite(hi_f)) or not lo_f < hi_f:
-        raise InputError(option, f"need finite MIN < MAX, got {text!r}")
-    if not GAIN_AXES[name].admits(lo_f):
-        raise InputError(option, f"{name} must be {GAIN_AXES[name].rule}, got MIN = {lo}")
-    if not 2 <= n_i <= 4000:
-        raise InputError(option, f"N must be between 2 and 4000, got {n_i}")
-    return name, lo_f, hi_f, n_i
+        raise InputError(option, f"N must be an integer, got {n!r}") from None
+    lo_f, hi_f = (_axis_bound(b, keys[key], key, text, option) for b in (lo, hi))
+    if not (math.isfinite(lo_f) and math.isfinite(hi_f)):
+        raise InputError(option, f"{key}: bounds must be finite, got {text!r}")
+    if n_i < n_min or n_max is not None and n_i > n_max:
+        limit = f"an integer >= {n_min}" if n_max is None else f"between {n_min} and {n_max}"
+        raise InputError(option, f"N must be {limit}, got {n_i}")
+    if n_i == 1 and lo_f != hi_f:
+        raise InputError(option, f"{key}: N = 1 needs MIN = MAX, got {lo_f:g} and {hi_f:g}")
+    if n_i > 1 and not lo_f < hi_f:
+        raise InputError(option, f"{key}: empty range: MIN < MAX needed for N = {n_i}, "
+                         f"got {lo_f:g} and {hi_f:g}")
+    name = key.rsplit(".", 1)[-1]
+    found = _schema.alias(name)
+    sign = found[1].sign if found else _schema.key(name).sign
+    if check_sign and (sign == "positive" and not lo_f > 0 or sign == "nonnegative" and not lo_f >= 0):
+        raise InputError(option, f"{key} must be {'> 0' if sign == 'positive' else '>= 0'}, got MIN = {lo}")
+    return AxisText(key, lo_f, hi_f, n_i)
+
+
+def _axis_bound(text: str, unit: str, key: str, axis: str, option: str) -> float:
+    """A bound of an axis: a plain number (in ``unit``) or a quantity with units."""
+    try:
+        return float(text)
+    except ValueError:
+        pass
+    try:
+        return parse_quantity(text, unit, key)
+    except DesignError as exc:
+        raise InputError(option, f"{key}: MIN and MAX must be numbers or quantities with units, got "
+                         f"{axis!r} ({exc.problem})") from None
 
 
 def parse_bounds(text: str, option: str = "bounds") -> tuple[str, tuple[float, float]]:

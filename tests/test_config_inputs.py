@@ -9,6 +9,8 @@ from nanofb import PRESETS, DesignError, dump_design
 from nanofb._config import cache_enabled, progress_enabled, threads
 from nanofb._inputs import (
     GAIN_AXES,
+    REGION_AXIS_UNITS,
+    SAMPLED_AXIS_UNITS,
     InputError,
     parse_axis,
     parse_bounds,
@@ -122,6 +124,33 @@ def test_axis_margin_travel_parsing():
     for bad in ("3 s", "-1 nm", -1.0, float("inf")):
         with pytest.raises(InputError, match="^travel: "):
             parse_travel(bad)
+
+
+def test_one_axis_parser_for_regions_sampled_regions_and_sweeps():
+    """The region, sampled-region and sweep axes are one parser over the schema's keys."""
+    from nanofb.sweep import SWEEP_KEYS
+    from nanofb.sweep import parse_axis as sweep_axis
+
+    region = parse_axis("k_x:1 N/m:3000:3", "--x")
+    assert region == ("k_x", 1.0, 3000.0, 3) and region.key == "k_x"
+    swept = sweep_axis("controller.k_x:1 N/m:3000:3")
+    assert (swept.values[0], swept.values[-1], len(swept.values)) == (region.lo, region.hi, region.n)
+    assert parse_axis("T:1 ms:0.1 s:2", "--y").lo == pytest.approx(1e-3, rel=1e-15)
+    assert parse_axis("Ts:1 us:1 ms:2", "--y", keys=SAMPLED_AXIS_UNITS) == ("Ts", 1e-6, 1e-3, 2)
+    root = parse_axis("plant.sqrt_D_xi:0.1:0.1:1", keys=SWEEP_KEYS, n_min=1)
+    assert root == ("plant.sqrt_D_xi", 0.1, 0.1, 1)
+    only_gains = "unknown axis 'Ts'; choose one of k_x, k_I, T, gamma_ft$"
+    for text, keys, problem in (("Ts:1e-6:1e-3:3", None, only_gains),
+                                ("Ts:0:1e-3:3", SAMPLED_AXIS_UNITS, "Ts must be > 0"),
+                                ("plant.sqrt_D_xi:-1:1:3", SWEEP_KEYS, "plant.sqrt_D_xi must be >= 0"),
+                                ("k_x:1 s:2:3", None, "wrong dimension"),
+                                ("k_x:1:2:4001", None, "N must be between 2 and 4000")):
+        with pytest.raises(InputError, match=problem):
+            parse_axis(text, "--x", keys=keys)
+    with pytest.raises(InputError, match="wrong dimension") as info:
+        sweep_axis("controller.k_x:1 s:2:3", option="--y")
+    assert info.value.option == "--y"
+    assert set(SAMPLED_AXIS_UNITS) == set(REGION_AXIS_UNITS) | {"Ts"}
 
 
 def test_the_cli_translates_keywords_to_its_flags(capsys, tmp_path):

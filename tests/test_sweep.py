@@ -65,7 +65,8 @@ def test_parse_axis_units_log_and_sqrt_keys():
 
 
 @pytest.mark.parametrize("text,log,problem", [
-    ("controller.kx:1:2:3", False, "unknown design key"),
+    ("controller.kx:1:2:3", False, "unknown axis 'controller.kx'; choose one of controller.k_x, "),
+    ("controller.estimator:1:2:3", False, "unknown axis"),
     ("controller.k_x:1 s:2 s:3", False, "wrong dimension"),
     ("controller.k_x:2:1:3", False, "empty range"),
     ("controller.k_x:1:1:3", False, "empty range"),

@@ -13,7 +13,7 @@ import argparse
 import json
 import sys
 
-from .._inputs import GAIN_AXES, parse_axis, resolve_design
+from .._inputs import GAIN_AXES, SAMPLED_AXIS_UNITS, parse_axis, resolve_design
 from ..analysis import axis_values, sampled_region, stability_region
 from ..symbolic import PHASE_MODELS
 from . import UsageError, check_figure_output
@@ -61,10 +61,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _axis(text: str, option: str, sampled: bool) -> tuple[str, float, float, int]:
     """``parse_axis``, and with ``--sampled`` also ``Ts:MIN:MAX:N`` (MIN > 0)."""
-    if sampled and text.startswith("Ts:"):
-        name, lo, hi, n = parse_axis("T:" + text[3:], option)
-        return "Ts", lo, hi, n
-    return parse_axis(text, option)
+    return parse_axis(text, option, keys=SAMPLED_AXIS_UNITS if sampled else None)
 
 
 def _run_sampled(args: argparse.Namespace, design, xn, xs, yn, ys) -> int:

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from .. import _schema
-from .._design_file import parse_quantity
+from .._inputs import parse_axis as read_axis
 from .._params import Design, DesignError, Uncertainty
 
 __all__ = ["SweepAxis", "parse_axis", "with_value", "key_unit", "SWEEP_KEYS"]
@@ -110,41 +110,23 @@ class SweepAxis:
         return {"key": self.key, "unit": self.unit, "log": self.log, "values": list(self.values)}
 
 
-def _bound(text: str, key: str, option: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        pass
-    try:
-        return parse_quantity(text.strip(), SWEEP_KEYS[key], key)
-    except DesignError as exc:
-        raise DesignError(option, f"{key}: {exc.problem}") from None
-
-
 def parse_axis(text: str, *, log: bool = False, option: str = "--x") -> SweepAxis:
     """Parse ``KEY:MIN:MAX:N``; MIN and MAX are numbers in the key's internal unit or pint strings.
+
+    The text is read by :func:`nanofb._inputs.parse_axis` (the one parser of axes) over
+    :data:`SWEEP_KEYS`, with ``N >= 1`` and no sign check (a cell whose value makes an invalid
+    design records the reason).
 
     Raises
     ------
     DesignError
         Keyed by ``option``, naming the problem.
     """
-    parts = text.split(":")
-    if len(parts) != 4:
-        raise DesignError(option, f"expected KEY:MIN:MAX:N, got {text!r}")
-    key, lo, hi, n = (p.strip() for p in parts)
+    key, lo, hi, n = read_axis(text, option, keys=SWEEP_KEYS, n_min=1, n_max=None, check_sign=False,
+                               form="KEY:MIN:MAX:N")
     try:
-        key_unit(key)
-        n_i = int(n)
+        return SweepAxis.range(key, lo, hi, n, log=log)
     except DesignError as exc:
-        raise DesignError(option, f"{key}: {exc.problem}") from None
-    except ValueError:
-        raise DesignError(option, f"N must be an integer, got {n!r}") from None
-    try:
-        return SweepAxis.range(key, _bound(lo, key, option), _bound(hi, key, option), n_i, log=log)
-    except DesignError as exc:
-        if exc.key == option:
-            raise
         raise DesignError(option, f"{key}: {exc.problem}") from None
 
 
