@@ -29,6 +29,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("nanofb.symbolic", "nanofb.plot"),
     ("nanofb.estimators",),  # (reserved) causal estimators: above _params, below sim and analysis
     ("nanofb.sim",),
+    ("nanofb.export",),  # the sampled controller as JSON, C, python-control: above sim, below cli
     ("nanofb.check",),
     ("nanofb.analysis",),
     ("nanofb.validate",),
