@@ -142,5 +142,5 @@ def load_statespace(path: str | os.PathLike[str], *, initial: bool = False):
         raise DesignError(where, f"cannot be read ({exc.strerror or exc})") from None
     m = linear_matrices(check_document(doc, where))
     sys_ = control.ss(m["A"], m["B"], m["C"], m["D"], m["Ts"], inputs=["F_m", "x_star"], outputs=["u"],
-                      states=m["states"], name=f"{doc['controller']} linear part")
+                      states=m["states"], name=f"{doc['estimator']}_linear")
     return (sys_, m["x0"], m["u0"]) if initial else sys_

@@ -36,6 +36,7 @@ from ._kcontrol import law_control as law_control
 from ._kcontrol import law_params as law_params
 from ._kcontrol import law_rhs as law_rhs
 from ._kcontrol import law_start as law_start
+from ._kstatespace import statespace_controller as statespace_controller
 from ._langevin_ref import LANGEVIN_SCHEMES as LANGEVIN_SCHEMES
 from ._langevin_ref import Oscillator as Oscillator
 from ._langevin_ref import run_scheme as run_scheme
@@ -75,6 +76,7 @@ __all__ = [
     "controller_factory",
     "design_controller",
     "CompiledController",
+    "statespace_controller",
     "STEP_SIG",
     "INIT_SIG",
     "law_params",

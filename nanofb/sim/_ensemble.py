@@ -35,6 +35,7 @@ from ._kernel import (
     advance_serial,
     workspace,
 )
+from ._kstatespace import as_compiled_statespace
 from ._preflight import WINDOW_CONTROLLERS, RunCost, RunGuard, check_cost, default_stride, run_cost
 from ._registry import CONTROLLERS, ControllerEntry, design_controller
 from ._result import SimResult, build_dataset
@@ -361,6 +362,7 @@ def _resolve(controller, impl: str) -> tuple[ControllerEntry, CompiledController
     if impl not in CONTROLLER_IMPLS:
         raise DesignError("controller_impl",
                           f"unknown controller_impl {impl!r}; known: {', '.join(CONTROLLER_IMPLS)}")
+    controller = as_compiled_statespace(controller)  # a discrete control.StateSpace runs compiled
     if isinstance(controller, str):
         entry = _pick(CONTROLLERS, controller, "controller")
     elif isinstance(controller, ControllerEntry):
