@@ -45,7 +45,8 @@ RESERVED = {"nanofb.estimators", "nanofb.sweep", "nanofb.design"}
 #: Internal imports allowed inside functions, by importing package (with the reason they are lazy).
 LAZY_INTERNAL = {
     # numba, for --help
-    "nanofb.cli": ("nanofb.sim", "nanofb.validate", "nanofb.report", "nanofb.sweep", "nanofb.design"),
+    "nanofb.cli": ("nanofb.sim", "nanofb.validate", "nanofb.report", "nanofb.sweep", "nanofb.design",
+                   "nanofb.export"),
     # the Dask module needs the optional extra dask[distributed]: imported only with a scheduler
     "nanofb.sim": ("nanofb.sim._dask",),
     "nanofb.sweep": ("nanofb.sim._dask",),

@@ -41,7 +41,7 @@ EXIT_CODES: dict[int, str] = {
 }
 
 #: Subcommand modules, in help order. A missing module is skipped.
-COMMANDS = ("check", "region", "design", "simulate", "sweep", "validate", "reproduce", "example")
+COMMANDS = ("check", "region", "design", "simulate", "sweep", "validate", "reproduce", "export", "example")
 
 #: Keyword argument of the library -> the option that sets it on this command line.
 FLAGS: dict[str, str] = {
