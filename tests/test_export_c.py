@@ -145,28 +145,28 @@ def test_c_export_reproduces_the_kernel(tmp_path, name, design, options):
 
 
 def _bound(doc, F, u, states):
-    """Per-sample float32 deviation bound: ``c eps32 G S``.
+    """Per-sample float32 deviation bound: ``c eps32 G S`` [nm].
 
-    ``S``: the scale of the signals one sample combines (the largest of ``|u|``, ``|F_m|/k_c``,
-    ``x* = v* t``, ``F_mean/k_c`` and the state's entries); ``G = 1 + (k_x + k_I Ts + 2 pi F_ff/a)/k_c``,
-    the law's gain from the estimate to the command (each rounding of the estimate reaches ``u``
-    through it); ``c = 64`` roundings (the Kalman prediction sums 3 products of 3 terms, the window
-    re-summation 1 in N samples sums N terms with weights below 1, so its error is N eps times
-    the sum, which ``S`` contains once times N/64 <= 2 for N = 100).
+    ``S``: the scale of the positions one sample combines, the largest of ``|u|``, ``|xhat|``,
+    ``|F_m|/k_c``, ``x* = v* t`` and ``F_mean/k_c``; ``G = 1 + (k_x + k_I Ts + 2 pi F_ff/a)/k_c``, the
+    law's gain from the estimate to the command (a rounding of the estimate reaches ``u``
+    through it); ``c = 64`` roundings (the Kalman prediction sums 3 products of 3 terms plus 2
+    inputs; the window's O(1) update 3 terms, its re-summation N terms with weights below 1
+    and the gain ``Ts c/T`` scaling the sum back to a force, so again a few roundings of ``|F_m|``).
     """
     law = doc["law"]
     kc = law["k_c"]
     G = 1.0 + (law["k_x"] + law["k_I"] * law["Ts"] + 2 * math.pi * law["F_ff"] / law["a"]) / kc
     t_end = len(F) * law["Ts"]
-    S = max(np.abs(u).max(), np.abs(F).max() / kc, law["v_star"] * t_end, abs(law["F_mean"]) / kc,
-            np.abs(states).max() / (int(doc["estimator_parameters"].get("N", 1))))
+    S = max(np.abs(u).max(), np.abs(states[:, 3]).max(), np.abs(F).max() / kc, law["v_star"] * t_end,
+            abs(law["F_mean"]) / kc)
     return 64 * np.finfo(np.float32).eps * G * S
 
 
 @needs_cc
-@pytest.mark.parametrize("name, design, options", [CASES[0], CASES[1], CASES[2], CASES[5]])
+@pytest.mark.parametrize("name, design, options", [CASES[0], CASES[1], CASES[2], CASES[4], CASES[5]])
 def test_float32_build_per_sample_deviation(tmp_path, name, design, options):
-    F, u_kernel = record(design, name, t_end=0.25, **options)
+    F, u_kernel = record(design, name, t_end=0.1 if design is WF else 0.25, **options)
     entry = controller_factory(name, **options) if options else name
     doc = controller_document(design, controller=entry)
     u64, states = run(build(tmp_path, doc), [repr(float(f)) for f in F])
