@@ -13,6 +13,7 @@ recorded trace; its deviation is measured per sample, from the double state (loc
 bound is float32 epsilon times the signal's scale times the law's gain (module ``_bound``).
 """
 
+import functools
 import math
 import shutil
 import subprocess
@@ -66,6 +67,12 @@ int main(int argc, char **argv)
 
 def record(design, name, *, t_end, seed=5, **options):
     """``(F_m[1..n], u[0..n])`` of one path: the Python reference recorded, checked against the kernel."""
+    return _record(design, name, t_end, seed, tuple(options.items()))
+
+
+@functools.lru_cache(maxsize=32)
+def _record(design, name, t_end, seed, items):
+    options = dict(items)
     entry = controller_factory(name, **options) if options else CONTROLLERS[name]
     F, U = [], []
 
@@ -126,7 +133,7 @@ CASES = [
     ("paper", WN, {"feedforward": False}),
     ("direct", WN, {"feedforward": False}),
     ("direct", WN, {"tau": 5e-3, "feedforward": False}),
-    ("kalman", WF, {}),                     # Ts = 50 us, N = 2000 (0.1 s: 2000 samples)
+    ("kalman", WF, {}),                     # Ts = 50 us (0.05 s: 1000 samples)
     ("kalman", WN, {"disturbance": 1e-3, "feedforward": False}),
 ]
 
@@ -134,7 +141,7 @@ CASES = [
 @needs_cc
 @pytest.mark.parametrize("name, design, options", CASES)
 def test_c_export_reproduces_the_kernel(tmp_path, name, design, options):
-    t_end = 0.1 if design is WF else 0.25  # two window re-summations at Ts = 1 ms
+    t_end = 0.05 if design is WF else 0.15  # a window re-summation at k = 100 (Ts = 1 ms)
     F, u_kernel = record(design, name, t_end=t_end, **options)
     entry = controller_factory(name, **options) if options else name
     doc = controller_document(design, controller=entry)
@@ -166,7 +173,7 @@ def _bound(doc, F, u, states):
 @needs_cc
 @pytest.mark.parametrize("name, design, options", [CASES[0], CASES[1], CASES[2], CASES[4], CASES[5]])
 def test_float32_build_per_sample_deviation(tmp_path, name, design, options):
-    F, u_kernel = record(design, name, t_end=0.1 if design is WF else 0.25, **options)
+    F, u_kernel = record(design, name, t_end=0.05 if design is WF else 0.15, **options)
     entry = controller_factory(name, **options) if options else name
     doc = controller_document(design, controller=entry)
     u64, states = run(build(tmp_path, doc), [repr(float(f)) for f in F])

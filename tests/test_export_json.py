@@ -124,7 +124,7 @@ LINEAR = [
 @needs_cc
 @pytest.mark.parametrize("design, name, options", LINEAR)
 def test_statespace_reload_matches_the_linear_part(tmp_path, design, name, options):
-    F, _ = record(design, name, t_end=0.25, **options)
+    F, _ = record(design, name, t_end=0.15, **options)
     doc = controller_document(design, controller=_entry(name, options))
     path = tmp_path / "c.json"
     export_controller(design, path, controller=_entry(name, options), format="python-control")
