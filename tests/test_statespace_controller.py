@@ -88,3 +88,12 @@ def test_bad_initial_state_or_command():
         statespace_controller(sys_, x0=[1.0, 2.0])
     with pytest.raises(DesignError, match="u0 of the StateSpace controller must be a finite"):
         statespace_controller(sys_, u0=float("inf"))
+
+
+def test_statespace_controller_pickles_for_dask_chunks():
+    import pickle
+
+    sys_ = control.ss([[0.5]], [[1.0, 0.0]], [[1.0]], [[0.0, 0.0]], WN.controller.sample_period)
+    cc = pickle.loads(pickle.dumps(statespace_controller(sys_, x0=[2.0], u0=1.5)))
+    params, n_state = cc.make(WN, Ts=WN.controller.sample_period)
+    assert n_state == 2 and params[2] == 1.5 and params[-1] == 2.0

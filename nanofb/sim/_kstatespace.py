@@ -18,6 +18,7 @@ scratch slots. The estimate ``xhat`` it reports is NaN (a user's controller has 
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 from typing import Any
@@ -86,14 +87,16 @@ def statespace_controller(sys_: Any, *, x0: Any = None, u0: float = 0.0, name: s
         raise DesignError("controller",
                           f"u0 of the StateSpace controller must be a finite number, got {u0!r}")
     body = np.concatenate([A.ravel(), B.ravel(), C.ravel(), D.ravel(), z0])
-
-    def setup(design: Design, *, Ts: float):
-        if abs(dt - Ts) > 1e-9 * Ts:
-            raise DesignError("controller", f"the StateSpace controller's dt = {dt:g} s must equal the "
-                              f"sample period Ts = {Ts:g} s")
-        return np.concatenate([[float(n), design.motion.v_star, float(u0), dt], body]), 2 * n
-
+    setup = functools.partial(_setup, dt=dt, u0=float(u0), body=body, n=n)  # picklable (Dask chunks)
     return CompiledController(setup=setup, init=_ss_init, step=_ss_step, name=name or f"statespace(n={n})")
+
+
+def _setup(design: Design, *, Ts: float, dt: float, u0: float, body: np.ndarray, n: int):
+    """``setup`` of :func:`statespace_controller`: checks ``dt == Ts``, adds ``v*`` and the header."""
+    if abs(dt - Ts) > 1e-9 * Ts:
+        raise DesignError("controller", f"the StateSpace controller's dt = {dt:g} s must equal the "
+                          f"sample period Ts = {Ts:g} s")
+    return np.concatenate([[float(n), design.motion.v_star, u0, dt], body]), 2 * n
 
 
 def as_compiled_statespace(controller: Any) -> Any:
