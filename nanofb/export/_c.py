@@ -89,20 +89,20 @@ typedef struct {{
 /* law: Real-time feedback control with nominal parameters */
 {law_consts}
 
-static nanofb_real nanofb_law_u(nanofb_real t, nanofb_real xhat, nanofb_real e, nanofb_real q)
+static inline nanofb_real nanofb_law_u(nanofb_real t, nanofb_real xhat, nanofb_real e, nanofb_real q)
 {{
     nanofb_real lattice = NFB_F_FF * NFB_SIN(NFB_LIT(2.0) * NFB_PI * xhat / NFB_A);
     return NFB_VS * t + (NFB_FMEAN + lattice - NFB_KX * e - NFB_KI * q) / NFB_KC;
 }}
 
-static nanofb_real nanofb_law_start(nanofb_state *s, nanofb_real xhat0)
+static inline nanofb_real nanofb_law_start(nanofb_state *s, nanofb_real xhat0)
 {{
     s->x[NANOFB_Q] = NFB_LIT(0.0);
     s->x[NANOFB_EPREV] = xhat0;
     return nanofb_law_u(NFB_LIT(0.0), xhat0, xhat0, NFB_LIT(0.0));
 }}
 
-static nanofb_real nanofb_law(nanofb_state *s, nanofb_real t, nanofb_real xhat)
+static inline nanofb_real nanofb_law(nanofb_state *s, nanofb_real t, nanofb_real xhat)
 {{
     nanofb_real e = xhat - NFB_VS * t;
     nanofb_real q = s->x[NANOFB_Q] + NFB_LIT(0.5) * NFB_TS * (s->x[NANOFB_EPREV] + e);
@@ -119,7 +119,7 @@ static const nanofb_real NFB_POW[{N}] = {
 {powers}
 };
 
-static nanofb_real nanofb_window_init(nanofb_state *s, nanofb_real xhat0)
+static inline nanofb_real nanofb_window_init(nanofb_state *s, nanofb_real xhat0)
 {
     nanofb_real u0 = nanofb_law_start(s, xhat0);
     nanofb_real f0 = NFB_KC * (u0 - xhat0);
@@ -130,7 +130,7 @@ static nanofb_real nanofb_window_init(nanofb_state *s, nanofb_real xhat0)
     return u0;
 }
 
-static nanofb_real nanofb_window(nanofb_state *s, long k, nanofb_real F_m)
+static inline nanofb_real nanofb_window(nanofb_state *s, long k, nanofb_real F_m)
 {
     long i = k % NFB_N;
     nanofb_real old = s->x[NANOFB_BUF + i];
@@ -155,12 +155,12 @@ _ROOT = """\
    (a port of nanofb.sim._loop.nearest_root, operation for operation) */
 {consts}
 
-static nanofb_real nanofb_g(nanofb_real y, nanofb_real r)
+static inline nanofb_real nanofb_g(nanofb_real y, nanofb_real r)
 {{
     return NFB_K * y - NFB_F_FF * NFB_SIN(NFB_RB * y) - r;
 }}
 
-static nanofb_real nanofb_newton(nanofb_real lo, nanofb_real glo, nanofb_real hi, nanofb_real y,
+static inline nanofb_real nanofb_newton(nanofb_real lo, nanofb_real glo, nanofb_real hi, nanofb_real y,
                                  nanofb_real gy, nanofb_real r)
 {{
     const nanofb_real half_curv = NFB_LIT(0.5) * NFB_F_FF * NFB_RB * NFB_RB;
@@ -191,7 +191,7 @@ static nanofb_real nanofb_newton(nanofb_real lo, nanofb_real glo, nanofb_real hi
     return y;
 }}
 
-static nanofb_real nanofb_own_piece(nanofb_real yp, nanofb_real lo, nanofb_real hi, int increasing,
+static inline nanofb_real nanofb_own_piece(nanofb_real yp, nanofb_real lo, nanofb_real hi, int increasing,
                                     nanofb_real r)
 {{
     nanofb_real gp = nanofb_g(yp, r), ge;
@@ -209,13 +209,13 @@ static nanofb_real nanofb_own_piece(nanofb_real yp, nanofb_real lo, nanofb_real 
     return (ge > NFB_LIT(0.0)) != (gp > NFB_LIT(0.0)) ? nanofb_newton(yp, gp, hi, yp, gp, r) : NAN;
 }}
 
-static nanofb_real nanofb_edge(long m)
+static inline nanofb_real nanofb_edge(long m)
 {{
     long j = m >= 0 ? m / 2 : -((1 - m) / 2); /* floor(m / 2) */
     return (nanofb_real)j * NFB_A + (m - 2 * j == 1 ? NFB_RY1 : -NFB_RY1);
 }}
 
-static nanofb_real nanofb_nearest_root(nanofb_real r, nanofb_real yprev)
+static inline nanofb_real nanofb_nearest_root(nanofb_real r, nanofb_real yprev)
 {{
     nanofb_real lo_all, hi_all, yp, t, best, bestd;
     long j, m0;
@@ -271,7 +271,7 @@ static nanofb_real nanofb_nearest_root(nanofb_real r, nanofb_real yprev)
 """
 
 _PAPER_STEP = """\
-static nanofb_real nanofb_init_at(nanofb_state *s, nanofb_real xhat0)
+static inline nanofb_real nanofb_init_at(nanofb_state *s, nanofb_real xhat0)
 {{
     nanofb_real u0;
     for (int i = 0; i < NANOFB_NX; ++i)
@@ -283,7 +283,7 @@ static nanofb_real nanofb_init_at(nanofb_state *s, nanofb_real xhat0)
 }}
 
 /* one sample: F_m [nN] of the interval just ended -> the command [nm] to hold until the next */
-static nanofb_real nanofb_step(nanofb_state *s, nanofb_real F_m)
+static inline nanofb_real nanofb_step(nanofb_state *s, nanofb_real F_m)
 {{
     nanofb_real t, Fhat, xhat, u;
     s->k += 1;
@@ -301,7 +301,7 @@ _DIRECT = """\
 /* direct: xhat = u_prev - F_m / k_c, low-passed about the reference when beta > 0 */
 {consts}
 
-static nanofb_real nanofb_init_at(nanofb_state *s, nanofb_real xhat0)
+static inline nanofb_real nanofb_init_at(nanofb_state *s, nanofb_real xhat0)
 {{
     nanofb_real u0;
     for (int i = 0; i < NANOFB_NX; ++i)
@@ -314,7 +314,7 @@ static nanofb_real nanofb_init_at(nanofb_state *s, nanofb_real xhat0)
     return u0;
 }}
 
-static nanofb_real nanofb_step(nanofb_state *s, nanofb_real F_m)
+static inline nanofb_real nanofb_step(nanofb_state *s, nanofb_real F_m)
 {{
     nanofb_real t, y, xs, xhat, u;
     s->k += 1;
@@ -346,7 +346,7 @@ static const nanofb_real NFB_GAMMA[{n}] = {{{gamma}}};
 static const nanofb_real NFB_RAMP[{n}] = {{{ramp}}};
 static const nanofb_real NFB_L[{n}] = {{{gain}}};
 
-static nanofb_real nanofb_init_at(nanofb_state *s, nanofb_real xhat0)
+static inline nanofb_real nanofb_init_at(nanofb_state *s, nanofb_real xhat0)
 {{
     nanofb_real u0;
     for (int i = 0; i < NANOFB_NX; ++i)
@@ -359,7 +359,7 @@ static nanofb_real nanofb_init_at(nanofb_state *s, nanofb_real xhat0)
     return u0;
 }}
 
-static nanofb_real nanofb_step(nanofb_state *s, nanofb_real F_m)
+static inline nanofb_real nanofb_step(nanofb_state *s, nanofb_real F_m)
 {{
     nanofb_real t, y, vT, xs, xs_prev, ph, sn, cs, f0, f1, innov, xhat, u;
     nanofb_real zp[NFB_NZ];
@@ -397,7 +397,7 @@ _TAIL = """\
 #define NANOFB_XHAT0 NFB_LIT({xhat0})
 
 /* start: state from the design's initial estimate; returns u_0 [nm] */
-static nanofb_real nanofb_init(nanofb_state *s)
+static inline nanofb_real nanofb_init(nanofb_state *s)
 {{
     return nanofb_init_at(s, NANOFB_XHAT0);
 }}
