@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from .._design_file import design_to_toml
 from .._params import Design, DesignError
 from .._version import __version__
 from ..estimators import Direct, Kalman
@@ -68,7 +69,8 @@ def controller_document(design: Design, *, controller: str | ControllerEntry | N
     dict
         The document: ``schema``, ``schema_version``, ``estimator``, ``sample_period``,
         ``units``, ``inputs``, ``outputs``, ``reference``, ``law``, ``estimator_parameters``,
-        ``initial``, ``state``, ``algorithm`` (``docs/export.md`` describes every key).
+        ``initial``, ``state``, ``algorithm``, ``design_toml`` (the design, for provenance;
+        ``docs/export.md`` describes every key).
 
     Raises
     ------
@@ -141,6 +143,7 @@ def controller_document(design: Design, *, controller: str | ControllerEntry | N
                     "u_0, q = 0, e_prev = xhat0 follow from it"},
         "state": state,
         "algorithm": _ALGORITHM[base],
+        "design_toml": design_to_toml(design),
     }
     return _plain(doc)
 
