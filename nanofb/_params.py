@@ -55,6 +55,7 @@ _SI: dict[str, tuple[str, float]] = {
     "nm**2/s**2": ("m**2/s**2", 1e-18),
     "nN/(nm*kg)": ("1/s**2", 1.0),
     "nN**2/s": ("N**2/s", 1e-18),
+    "nN*nm": ("J", 1e-18),
 }
 SI_UNITS = {unit: si for unit, (si, _) in _SI.items()}
 
@@ -89,6 +90,7 @@ _DISPLAY: dict[str, tuple[str, float]] = {
     "N**2/s": ("nN**2/s", 1e18),
     "m**2": ("nm**2", 1e18),
     "m**2/s**2": ("nm**2/s**2", 1e18),
+    "J": ("nN*nm", 1e18),
 }
 
 
@@ -376,6 +378,16 @@ class Spec:
         Threshold of the stick-slip index (default 2).
     Ts_min : float
         Fastest sample period the controller hardware allows [s] (default 1 us).
+    scan_length : float or None
+        Travel judged [nm]: a validation's stationary window (the second half of its runs) spans at
+        least this much of ``x*``; default ``20 a`` (the file may give ``scan_sites``, in lattice
+        constants, instead).
+    slip_max : float or None
+        Largest slip of any path [nm] (the largest forward jump of ``x`` within two output
+        intervals beyond ``v*`` times their length, docs/design.md); default unbounded.
+    dissipation_max : float or None
+        Largest energy a path dissipates per lattice site [nN nm], ``a * sum F_p dx / (x(t1) -
+        x(t0))`` over the stationary window (docs/design.md); default unbounded.
     k_x_min, k_x_max : float or None
         Bounds on ``k_x`` [nN/nm] (a design search stays inside).
     k_I_min, k_I_max : float or None
@@ -394,6 +406,9 @@ class Spec:
     stick_slip: str = "forbid"
     stick_slip_threshold: float = 2.0
     Ts_min: float = 1e-6
+    scan_length: float | None = None
+    slip_max: float | None = None
+    dissipation_max: float | None = None
     k_x_min: float | None = None
     k_x_max: float | None = None
     k_I_min: float | None = None
@@ -424,6 +439,10 @@ class Spec:
     def mean_error_limit(self, design: Design) -> float:
         """``mean_error_max`` [nm], default ``a/4`` of ``design``."""
         return design.plant.a / 4.0 if self.mean_error_max is None else self.mean_error_max
+
+    def scan_length_limit(self, design: Design) -> float:
+        """``scan_length`` [nm], default ``20 a`` of ``design`` (nominal lattice constant)."""
+        return 20.0 * design.plant.a if self.scan_length is None else self.scan_length
 
     def is_robust(self, design: Design) -> bool:
         """Whether the spec must hold over the uncertainty box (default: the design has one)."""

@@ -235,6 +235,11 @@ _NOISE_ROOT = "nN*s**0.5"
 _PI2 = 2 * math.pi
 
 
+def _times_a(value: float, context: Mapping[str, float]) -> float:
+    """``scan_sites`` lattice constants of the nominal plant, in nm."""
+    return float(value) * context["a"]
+
+
 def _noise(name: str, meaning: str) -> Key:
     root = Alias(f"sqrt_{name}", _NOISE_ROOT, _NOISE_ROOT, "force * time**0.5",
                  f"square root of {name}", _square)
@@ -329,6 +334,17 @@ KEYS: tuple[Key, ...] = (
         "pure number", (1.0, 1e6), "positive", default="2"),
     Key("spec", "Ts_min", "fastest sample period the controller hardware allows", "s", "s", "time",
         (1e-9, 1e6), "positive", default="1 us"),
+    Key("spec", "scan_length", "travel judged: the stationary window (second half of a validation run) "
+        "spans at least this much of x*", "nm", "nm", "length", (1e-6, 1e9), "positive",
+        aliases=(Alias("scan_sites", "1", "1", "pure number", "scan_length in lattice constants "
+                       "(scan_length = scan_sites * a)", _times_a, "positive", ("a",)),),
+        default="20 a"),
+    Key("spec", "slip_max", "largest slip of any path: forward jump of x within two output intervals "
+        "beyond v* times their length (docs/design.md)", "nm", "nm", "length", (1e-9, 1e9), "positive",
+        default="none"),
+    Key("spec", "dissipation_max", "largest energy a path dissipates per lattice site, a sum of "
+        "F_p dx over the stationary window per site (docs/design.md)", "nN*nm", "nN*nm", "energy",
+        (1e-9, 1e12), "positive", default="none"),
     *(_bound(k.name, end, k) for k in (_K_X, _K_I, _T, _GAMMA) for end in ("min", "max")),
     Key("spec", "robust", "the spec must hold on the nominal plant, the box corners and seeded samples "
         "inside the uncertainty box", kind="bool", default="true with [uncertainty]"),

@@ -11,7 +11,8 @@ loop's spectral radius ``rho`` (:func:`nanofb.analysis.sampled_loop`, the design
 statistics use the second half of a run, so a run should last at least ``10 tau`` (the stationary
 window starts after ``5 tau``, when an initial error has decayed by ``e^-5``), and at least
 ``4 a/v*``, so that the stationary window spans two lattice periods (the stick-slip criterion then
-sees every lattice phase twice).
+sees every lattice phase twice), and at least ``2 scan_length / v*``, so that the stationary window
+spans the travel the spec judges (``[spec] scan_length``, default ``20 a``: ``40 a/v*``).
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ from .._params import Design
 from ..analysis import sampled_loop
 from ._metrics import linear_prediction, stick_slip_window
 
-__all__ = ["Z95", "SpecPrediction", "spec_prediction", "default_t_end", "round_to_samples", "upper_bound"]
+__all__ = ["Z95", "SpecPrediction", "spec_prediction", "default_t_end", "round_to_samples", "upper_bound",
+           "scan_t_end", "judged_travel"]
 
 #: One-sided 95 % normal quantile of the confidence rule.
 Z95 = 1.6448536269514722
@@ -96,8 +98,22 @@ def round_to_samples(t: float, Ts: float) -> float:
     return n * Ts
 
 
+def scan_t_end(design: Design) -> float:
+    """``2 scan_length / v*`` [s]: the shortest run whose stationary half spans the spec's scan length."""
+    return 2.0 * design.spec_or_default.scan_length_limit(design) / design.motion.v_star
+
+
+def judged_travel(design: Design, t_end: float) -> float:
+    """Travel of ``x*`` over the stationary window (second half) of a run of ``t_end`` [nm]."""
+    return 0.5 * design.motion.v_star * t_end
+
+
 def default_t_end(design: Design, tau: float) -> float:
-    """``max(10 tau, 4 a/v*)``, at most :data:`MAX_DEFAULT_T_END`, rounded up to a multiple of ``Ts``."""
-    floor = 16.0 * stick_slip_window(design)  # 4 a/v*: two lattice periods in the stationary half
+    """``max(10 tau, 4 a/v*, 2 scan_length/v*)``, rounded up to a multiple of ``Ts``.
+
+    ``10 tau`` is capped at :data:`MAX_DEFAULT_T_END`; the travel floors are not (the spec states them).
+    """
+    # 4 a/v*: two lattice periods in the stationary half; 2 scan_length/v*: the scan judged
+    floor = max(16.0 * stick_slip_window(design), scan_t_end(design))
     t = max(10.0 * tau if math.isfinite(tau) else MAX_DEFAULT_T_END, floor)
     return round_to_samples(min(t, max(MAX_DEFAULT_T_END, floor)), design.controller.sample_period)

@@ -16,6 +16,21 @@ defaults where the design has no ``[spec]``):
     predictions beside (the sampled loop's ``dlyap`` and the continuous Lyapunov variance).
 ``no_stick_slip`` (unless ``spec.stick_slip = "allow"``)
     stick-slip index (see :class:`~nanofb.validate.StickSlip`) below ``spec.stick_slip_threshold``.
+``no_stick_slip_paths`` (unless ``spec.stick_slip = "allow"``)
+    the same criterion on every path (:class:`~nanofb.validate.PathSlips`): the largest per-path
+    index against ``threshold + z f`` (the threshold net of one path's noise floor ``f``).
+``slip_max``, ``dissipation_max`` (when the spec bounds them)
+    the largest slip [nm] and the largest energy dissipated per lattice site [nN nm] of any path
+    (docs/design.md); both are reported in every ``no_stick_slip_paths`` description and in
+    :attr:`ValidationResult.slips` either way.
+``calibration_offset`` (when the runs include a k_c error and the estimator infers x from the force)
+    the offset ``eps F_f(v*)/k_c`` that a relative k_c error ``eps`` puts into the position estimate
+    and no causal loop can remove, largest over the box, against ``spec.mean_error_max``; each run's
+    own offset is shown beside its measured mean error.
+
+The stationary window (second half) spans at least ``spec.scan_length`` of travel (default
+``20 a``); the estimated cost of all runs is said before they start (stderr, with progress on) and
+kept in :attr:`ValidationResult.notes`.
 
 The default duration is ``10 tau`` of the slowest closed-loop time constant ``tau`` (at most 20 s);
 a shorter ``t_end`` than ``5 tau`` is warned about (:attr:`ValidationResult.notes`).
@@ -25,6 +40,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import sys
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
@@ -36,11 +52,24 @@ from .._ranges import check_ranges
 from ..analysis import sampled_cost_note, settled_loop_map
 from ..check import CheckResult, Condition, check_design, check_table_html
 from ..sim import MIN_STATIONARY_PATHS, design_controller
-from ._metrics import stick_slip, stick_slip_window
+from ._metrics import PathSlips, path_slips_of, stick_slip, stick_slip_window
 from ._runs import Runner, RunSettings
-from ._spec import Z95, SpecPrediction, default_t_end, round_to_samples, spec_prediction, upper_bound
+from ._spec import (
+    Z95,
+    SpecPrediction,
+    default_t_end,
+    judged_travel,
+    round_to_samples,
+    scan_t_end,
+    spec_prediction,
+    upper_bound,
+)
 
-__all__ = ["ValidationResult", "validate_design", "box_corners", "box_samples"]
+__all__ = ["ValidationResult", "validate_design", "box_corners", "box_samples", "calibration_offset",
+           "worst_calibration_offset"]
+
+#: Controllers that pass the true position to the law (no force-to-position calibration).
+_POSITION_PASSING = ("ideal", "analysis")
 
 _SRC = "nanofb: nanofb/validate/_validate.py"
 
@@ -57,6 +86,8 @@ class ValidationResult:
     prediction: SpecPrediction | None = None
     notes: tuple[str, ...] = ()
     robust: bool = False
+    slips: tuple[tuple[str, PathSlips], ...] = ()
+    calibration_offsets: tuple[tuple[str, float], ...] = ()
 
     @property
     def all_passed(self) -> bool:
@@ -76,6 +107,8 @@ class ValidationResult:
         d["t_end_s"] = self.t_end
         d["prediction"] = None if self.prediction is None else self.prediction.to_dict()
         d["notes"] = list(self.notes)
+        d["slips"] = {name: s.to_dict() for name, s in self.slips}
+        d["calibration_offsets_nm"] = dict(self.calibration_offsets)
         d["runs"] = self.runs
         return d
 
@@ -138,6 +171,58 @@ def box_samples(design: Design, n: int, *, seed: int = 0) -> list[Design]:
         except DesignError:
             continue
     return out
+
+
+def calibration_offset(design: Design, controller: str | None = None) -> float:
+    """The mean position offset [nm] a k_c error gives a loop that infers x from the force.
+
+    The estimator computes ``xhat = u - F_m / k_c`` with the nominal ``k_c`` while the measured force
+    is ``F_m = k_c,true (u - x)``; with ``eps = Dk_c / k_c`` this is ``xhat = x - eps (u - x)``.
+    Integral action holds the mean of ``xhat`` on ``x*``, and in sliding the mean deflection is
+    ``u - x = F_f(v*) / k_c,true`` (the lattice force averages out over a site), so
+    ``E(x) - x* = eps F_f(v*) / k_c,true`` whatever the gains: no causal loop that sees x only
+    through the force removes it. ``F_f(v*) = F_f0 + F_f1 ln(v*/v_1)`` of the true plant. Zero for
+    a controller that passes the true position (``ideal``, ``analysis``).
+
+    The same first-order formula is derived symbolically on the physics side
+    (``nanofb/symbolic/_calibration.py``); it is computed here from it directly.
+    """
+    if controller in _POSITION_PASSING or design.uncertainty is None or design.uncertainty.Dk_c == 0:
+        return 0.0
+    true = design.true_plant()
+    eps = design.uncertainty.Dk_c / design.plant.k_c
+    return eps * (true.F_f0 + true.F_f1 * math.log(design.motion.v_star / true.v_1)) / true.k_c
+
+
+def worst_calibration_offset(design: Design, controller: str | None = None) -> float:
+    """Largest ``|calibration_offset|`` [nm] over the box's corners in ``k_c``, ``F_f0``, ``F_f1``, ``v_1``.
+
+    The offset is monotonic in each of these offsets (the other offsets do not enter), so its
+    largest magnitude over the box lies at a corner; corners with a non-physical plant are skipped.
+    """
+    u = design.uncertainty
+    if controller in _POSITION_PASSING or u is None or u.Dk_c == 0:
+        return 0.0
+    names = [n for n in ("Dk_c", "DF_f0", "DF_f1", "Dv_1") if getattr(u, n) != 0]
+    worst = 0.0
+    for signs in itertools.product((1.0, -1.0), repeat=len(names)):
+        vals = {n: s * abs(getattr(u, n)) for n, s in zip(names, signs, strict=True)}
+        try:
+            corner = replace(design, uncertainty=Uncertainty(**vals))
+            worst = max(worst, abs(calibration_offset(corner, controller)))
+        except (DesignError, ValueError):
+            continue
+    return worst
+
+
+def _cost_note(design: Design, cost: Any, n_runs: int, t_end: float) -> str:
+    """The pre-flight's estimate in one line (said before the runs start)."""
+    sec = cost.seconds
+    shown = f"{sec:.3g} s" if sec < 120 else f"{sec / 60:.3g} min"
+    travel = judged_travel(design, t_end)
+    return (f"estimated cost: about {shown} for {n_runs} runs of {cost.n_paths // max(n_runs, 1)} paths x "
+            f"{t_end:.6g} s ({cost.samples_per_path:.3g} controller samples per path); travel judged "
+            f"{travel:.4g} nm = {travel / design.plant.a:.4g} lattice constants (stationary half)")
 
 
 def _hot_tip_hint(design: Design, controller: str) -> str:
@@ -267,14 +352,31 @@ def validate_design(
     if not t_end / 2 > 9.0 * w / 8.0:
         raise InputError("t_end", f"must exceed {9.0 * w / 4.0:.3g} s: the stick-slip criterion needs the "
                          f"second half of the run longer than 9/8 of its window a/(4 v*) = {w:.3g} s")
-    runner.preflight(f"validate {design.name}", [(d, entry) for d in designs])
+    need = scan_t_end(nominal)
+    if t_end < need * (1.0 - 1e-9):
+        notes.append(f"t_end = {t_end:.6g} s judges {judged_travel(nominal, t_end):.4g} nm of travel, less "
+                     f"than spec scan_length = {spec.scan_length_limit(design):.4g} nm (needs t_end >= "
+                     f"{need:.6g} s)")
+    total = runner.preflight(f"validate {design.name}", [(d, entry) for d in designs])
+    if total is not None:
+        notes.append(_cost_note(nominal, total, len(designs), float(t_end)))
+        if runner.progress:
+            print(f"nanofb: validate {design.name}: {notes[-1]}", file=sys.stderr, flush=True)
     lim_m, lim_s = spec.mean_error_limit(design), spec.sigma_x_limit(design)
+    conds: list[Condition] = []
+    offsets: list[tuple[str, float]] = []
+    slips: list[tuple[str, PathSlips]] = []
+    worst = worst_calibration_offset(design, name) if robust else 0.0
+    if worst > 0:
+        conds.append(_cond("calibration_offset", worst <= lim_m, worst * 1e-9, lim_m * 1e-9, "m",
+                           f"|eps| F_f(v*)/k_c = {worst:.3g} nm, largest over the uncertainty box "
+                           f"(eps = Dk_c/k_c up to {abs(design.uncertainty.Dk_c) / design.plant.k_c:.3g}): "
+                           "a k_c error no causal loop removes, vs spec mean_error_max"))
     beside = ""
     if pred is not None:
         sx = "unstable" if pred.sigma_x_sampled is None else f"{pred.sigma_x_sampled:.3g} nm"
         beside = (f"; linear prediction: sampled loop ({pred.estimator}) {sx}, continuous "
                   f"{pred.sigma_x_continuous:.3g} nm")
-    conds: list[Condition] = []
     for d in designs:
         res = runner.run(d, entry)
         tag = "" if d is nominal else f"@{d.name.split('[', 1)[-1].rstrip(']')}"
@@ -294,9 +396,12 @@ def validate_design(
         st = res.stationary()
         err, se = st["mean_error_nm"], st["mean_error_se_nm"]
         ub = upper_bound(err, se)
+        off = calibration_offset(d, name)
+        offsets.append((d.name, off))
         conds.append(_cond(f"mean_error{tag}", ub <= lim_m, ub * 1e-9, lim_m * 1e-9, "m",
-                           f"|E(x) - x*| = {abs(err):.3g} nm + {Z95:.3g} SE ({se:.2g} nm) vs spec "
-                           f"mean_error_max; linear prediction 0 nm"))
+                           f"E(x) - x* = {err:.3g} nm (|.| + {Z95:.3g} SE, SE {se:.2g} nm) vs spec "
+                           f"mean_error_max; calibration offset eps F_f(v*)/k_c = {off:.3g} nm (no causal "
+                           "loop removes it); linear prediction 0 nm"))
         sig, sse = st["sigma_x_nm"], st["sigma_x_se_nm"]
         ub = upper_bound(sig, sse)
         conds.append(_cond(f"sigma_x{tag}", ub <= lim_s, ub * 1e-9, lim_s * 1e-9, "m",
@@ -315,9 +420,39 @@ def validate_design(
                     f"noise-dominated (noise floor {slip.noise_floor:.3g} v*)",
                 )
             )
+        conds.extend(_path_conditions(res, d, spec, tag, slips))
     check = CheckResult(
         design=design.name, conditions=tuple(conds), margin=1.0, travel=design.motion.v_star * t_end * 1e-9
     )
     return ValidationResult(check=check, runs=runner.log, corners=len(box), samples=len(inside),
-                            t_end=float(t_end), prediction=pred, notes=tuple(notes), robust=robust)
+                            t_end=float(t_end), prediction=pred, notes=tuple(notes), robust=robust,
+                            slips=tuple(slips), calibration_offsets=tuple(offsets))
+
+
+def _path_conditions(res: Any, d: Design, spec: Any, tag: str, out: list[tuple[str, PathSlips]]
+                     ) -> list[Condition]:
+    """The per-path stick-slip criterion and the slip bounds of one run (appends its PathSlips to ``out``)."""
+    ps = path_slips_of(res, d, threshold=spec.stick_slip_threshold)
+    out.append((d.name, ps))
+    measures = (f"largest slip {ps.max_slip_nm:.3g} nm, dissipation per site up to {ps.max_dissipation:.4g} "
+                f"nN nm (smooth sliding F_f(v*) a = {ps.dissipation_smooth:.4g} nN nm)")
+    conds = []
+    if spec.stick_slip == "forbid":
+        verdict = ("fails: noise-dominated" if ps.present is None else
+                   f"threshold + z f = {ps.detection_level:.3g}")
+        conds.append(_cond(f"no_stick_slip_paths{tag}", ps.present is False, ps.max_index,
+                           ps.detection_level, "1",
+                           f"largest per-path windowed velocity / v* vs {verdict} (noise floor f = "
+                           f"{ps.noise_floor:.3g} v* per path, z = {ps.z:.3g}); {measures}"))
+    if spec.slip_max is not None:
+        conds.append(_cond(f"slip_max{tag}", ps.max_slip_nm <= spec.slip_max, ps.max_slip_nm * 1e-9,
+                           spec.slip_max * 1e-9, "m",
+                           f"largest slip of any path vs spec slip_max; {measures}"))
+    if spec.dissipation_max is not None:
+        e = ps.max_dissipation
+        conds.append(_cond(f"dissipation_max{tag}", e <= spec.dissipation_max, e * 1e-18,
+                           spec.dissipation_max * 1e-18, "J",
+                           f"largest energy dissipated per lattice site of any path vs spec dissipation_max; "
+                           f"{measures}"))
+    return conds
 
