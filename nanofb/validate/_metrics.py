@@ -139,6 +139,8 @@ def _windowed_velocity(t: np.ndarray, xs: np.ndarray, w: float, t0: float, t1: f
 #: A path that slips one lattice site within one window ``a/(4 v*)`` has a windowed velocity of at
 #: least ``4 v*``: the per-path criterion cannot decide when its noise alone reaches that excess.
 FULL_SITE_INDEX = 4.0
+#: ``1 / Phi^-1(3/4)``: the median absolute deviation of a normal sample times this is its sigma.
+_MAD_TO_SIGMA = 1.482602218505602
 
 
 @dataclass(frozen=True)
@@ -148,12 +150,15 @@ class PathSlips:
     The per-path index is ``max v_w / v*`` of each path's own windowed velocity (the window
     ``w = a/(4 v*)`` of :class:`StickSlip`): slips at different times on different paths, which
     cancel in the ensemble mean, each show on their path. A single path jitters by its noise floor
-    ``f`` (the median over time of the spread of ``v_w`` across paths, in ``v*``: one path's jitter,
-    ``sqrt(n)`` times the mean path's). Over ``N = n_paths (t1 - t0)/w`` nearly independent windows,
-    jitter alone reaches about ``1 + z f`` with ``z = sqrt(2 ln N)`` (the expected maximum of ``N``
-    standard normals). A path sticks and slips when its index exceeds ``threshold + z f`` (the
-    threshold applies to the motion net of the noise); the test cannot decide (``present is None``)
-    when ``z f >= FULL_SITE_INDEX - 1``, where jitter alone hides a slip over a whole site.
+    ``f``, in ``v*``: the robust spread ``1.4826 median |r|`` of the residuals ``r = v_w - median over
+    paths of v_w`` at each time, over all paths and times (the standard deviation for normal jitter;
+    the slips, in a minority of windows, do not raise it, where the spread across paths that
+    :class:`StickSlip` uses counts desynchronized slips as noise). Over ``N = n_paths (t1 - t0)/w``
+    nearly independent windows, jitter alone reaches about ``1 + z f`` with ``z = sqrt(2 ln N)`` (the
+    expected maximum of ``N`` standard normals). A path sticks and slips when its index exceeds
+    ``threshold + z f`` (the threshold applies to the motion net of the noise); the test cannot
+    decide (``present is None``) when ``z f >= FULL_SITE_INDEX - 1``, where jitter alone hides a
+    slip over a whole site.
 
     Attributes
     ----------
@@ -267,7 +272,7 @@ def path_slips(
     w = a / (4.0 * v_star)
     vw = _windowed_velocity(t, xs, w, t0, t1) / v_star
     n = vw.shape[0]
-    floor = float(np.median(vw.std(axis=0, ddof=1))) if n >= 2 else 0.0
+    floor = float(_MAD_TO_SIGMA * np.median(np.abs(vw - np.median(vw, axis=0)))) if n >= 2 else 0.0
     z = max(1.0, math.sqrt(2.0 * math.log(max(n * (t1 - t0) / w, 1.0))))
     index = vw.max(axis=1)
     level = threshold + z * floor
