@@ -8,8 +8,11 @@ estimator's mean error (:func:`paper_estimator_bias`, docs/paper-estimator.md). 
 """
 
 from ._metrics import STICK_SLIP_THRESHOLD as STICK_SLIP_THRESHOLD
+from ._metrics import PathSlips as PathSlips
 from ._metrics import StickSlip as StickSlip
 from ._metrics import linear_prediction as linear_prediction
+from ._metrics import path_slips as path_slips
+from ._metrics import path_slips_of as path_slips_of
 from ._metrics import stick_slip as stick_slip
 from ._paper_loop import PaperLoopMeasurement as PaperLoopMeasurement
 from ._paper_loop import PaperLoopPrediction as PaperLoopPrediction
@@ -26,4 +29,6 @@ from ._spec import upper_bound as upper_bound
 from ._validate import ValidationResult as ValidationResult
 from ._validate import box_corners as box_corners
 from ._validate import box_samples as box_samples
+from ._validate import calibration_offset as calibration_offset
 from ._validate import validate_design as validate_design
+from ._validate import worst_calibration_offset as worst_calibration_offset
