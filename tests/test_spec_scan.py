@@ -125,6 +125,7 @@ def test_validate_says_its_cost_runs_the_scan_and_judges_the_calibration_offset(
     assert res.check["slip_max"].lhs == pytest.approx(ps.max_slip_nm * 1e-9)
     assert res.check["dissipation_max"].shown[2] == "nN*nm"
     assert res.to_dict()["slips"][name]["threshold"] == 2.0
+    assert any(n.startswith(f"{name}: mean error") and "largest slip" in n for n in res.notes)
     # the nominal run's offset is zero: the controller and the plant share k_c
     assert res.calibration_offsets == ((d.name, 0.0),)
 

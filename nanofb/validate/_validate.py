@@ -421,12 +421,21 @@ def validate_design(
                 )
             )
         conds.extend(_path_conditions(res, d, spec, tag, slips))
+        notes.append(_run_note(d.name, err, off, slips[-1][1]))
     check = CheckResult(
         design=design.name, conditions=tuple(conds), margin=1.0, travel=design.motion.v_star * t_end * 1e-9
     )
     return ValidationResult(check=check, runs=runner.log, corners=len(box), samples=len(inside),
                             t_end=float(t_end), prediction=pred, notes=tuple(notes), robust=robust,
                             slips=tuple(slips), calibration_offsets=tuple(offsets))
+
+
+def _run_note(name: str, err: float, off: float, ps: PathSlips) -> str:
+    """One run's slip measures and its mean error beside the calibration offset, for the output."""
+    return (f"{name}: mean error {err:.3g} nm beside the calibration offset {off:.3g} nm; per path: "
+            f"stick-slip index up to {ps.max_index:.3g} (noise floor {ps.noise_floor:.3g} v*), largest slip "
+            f"{ps.max_slip_nm:.3g} nm, dissipation per site up to {ps.max_dissipation:.4g} nN nm (smooth "
+            f"sliding {ps.dissipation_smooth:.4g})")
 
 
 def _path_conditions(res: Any, d: Design, spec: Any, tag: str, out: list[tuple[str, PathSlips]]
