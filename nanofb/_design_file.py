@@ -210,6 +210,9 @@ def _from_dict(doc: dict[str, Any], default_name: str) -> Design:
             continue
         values = parsed[sec]
         for base, alt, val in given[sec]:
+            missing = [n for n in alt.needs if n not in context]
+            if missing:
+                raise DesignError(f"{sec}.{alt.name}", f"needs {', '.join(missing)} in the file")
             values[base.name] = alt.to_base(val, context)  # "0.1" squares to 0.01, not 0.010000000000000002
         required = [
             f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING

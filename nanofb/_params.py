@@ -30,6 +30,7 @@ __all__ = [
     "Design",
     "to_si",
     "to_display",
+    "resolve_Ts",
     "square_of_decimal",
     "as_internal",
     "is_quantity",
@@ -244,6 +245,10 @@ class Plant:
     def __post_init__(self) -> None:
         _check(self, "plant")
 
+    def noise_free(self) -> Plant:
+        """The same plant without thermal and measurement noise (``D_xi = D_eta = 0``)."""
+        return replace(self, D_xi=0.0, D_eta=0.0)
+
 
 @dataclass(frozen=True)
 class Motion:
@@ -411,7 +416,7 @@ class Spec:
                               f"got {self.stick_slip!r}")
         if self.robust is not None and not isinstance(self.robust, bool):
             raise DesignError("spec.robust", f"must be true or false, got {self.robust!r}")
-        for name in ("k_x", "k_I", "T", "gamma_ft"):
+        for name in _schema.BOUNDED_GAINS:
             lo, hi = getattr(self, f"{name}_min"), getattr(self, f"{name}_max")
             if lo is not None and hi is not None and not lo <= hi:
                 raise DesignError(f"spec.{name}_min",
@@ -560,3 +565,14 @@ class Design:
     def nominal(self) -> Design:
         """Copy without the uncertainty section."""
         return replace(self, uncertainty=None)
+
+
+def resolve_Ts(design: Design, Ts: float | None = None) -> float:
+    """The sample period [s] of a computation: ``Ts`` when given, else the design's.
+
+    The one place of the rule "``Ts`` if given, else :attr:`ControllerParams.sample_period`"
+    (``T / 100`` when the design sets no ``Ts``). ``None`` always means the design's period, never
+    continuous time: a continuous-time computation is a separate function (``law_system`` beside
+    ``sampled_law_system`` in :mod:`nanofb.analysis`).
+    """
+    return design.controller.sample_period if Ts is None else float(Ts)

@@ -35,6 +35,22 @@ needs teaching.
   it is mutually exclusive with the key and with the key's other aliases.
 * A rule between keys (``lowpass_tau`` only with ``estimator = "direct"``) stays in the
   dataclass's ``__post_init__``, where the values meet.
+
+Examples of entries (issue 20's keys are written this way)::
+
+    # a choice: the first value is the default
+    Key("plant", "friction", "friction law of the simulated tip", kind="choice",
+        choices=("smooth", "paper", "linear"))
+    # an alternative to D_xi (exclusive with it and with sqrt_D_xi), reading other keys:
+    # fluctuation-dissipation D_xi = 2 k_B T F_f1 / v_star (k_B in nN nm/K)
+    Alias("temperature", "K", "K", "temperature", "tip temperature", sign="positive",
+          to_base=lambda T, c: 2 * 1.380649e-14 * T * c["F_f1"] / c["v_star"], needs=("F_f1", "v_star"))
+    # the sensor noise as a one-sided amplitude spectral density A: D_eta = A**2 / 2
+    Alias("force_noise_asd", "nN*s**0.5", "nN/Hz**0.5", "force / frequency**0.5", "...",
+          to_base=lambda A, c: square_of_decimal(A) / 2)
+    # a controller number with a range (optional: a dataclass default of None)
+    Key("controller", "latency", "delay of the control output", "s", "s", "time", (0.0, 1.0),
+        "nonnegative", default="0")
 """
 
 from __future__ import annotations
@@ -58,6 +74,7 @@ __all__ = [
     "SIGNED",
     "SIGN_RULES",
     "PERTURBED_KEYS",
+    "BOUNDED_GAINS",
     "CHOICES",
     "ACCEPTED_KEYS",
     "GAIN_NAMES",
@@ -282,6 +299,10 @@ _PLANT: tuple[Key, ...] = (
 #: Plant parameters the ``[uncertainty]`` section offsets (``D<name>``, true = nominal + offset).
 PERTURBED_KEYS: tuple[str, ...] = ("k_c", "F_f0", "F_f1", "F_f2", "v_1", "a")
 
+#: The gains a ``[spec]`` bounds (``k_x_min``, ``k_x_max``, ...).
+_BOUNDED = (_K_X, _K_I, _T, _GAMMA)
+BOUNDED_GAINS: tuple[str, ...] = tuple(k.name for k in _BOUNDED)
+
 #: Every design key, in file order.
 KEYS: tuple[Key, ...] = (
     *_PLANT,
@@ -329,7 +350,7 @@ KEYS: tuple[Key, ...] = (
         "pure number", (1.0, 1e6), "positive", default="2"),
     Key("spec", "Ts_min", "fastest sample period the controller hardware allows", "s", "s", "time",
         (1e-9, 1e6), "positive", default="1 us"),
-    *(_bound(k.name, end, k) for k in (_K_X, _K_I, _T, _GAMMA) for end in ("min", "max")),
+    *(_bound(k.name, end, k) for k in _BOUNDED for end in ("min", "max")),
     Key("spec", "robust", "the spec must hold on the nominal plant, the box corners and seeded samples "
         "inside the uncertainty box", kind="bool", default="true with [uncertainty]"),
 )

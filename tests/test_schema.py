@@ -137,7 +137,7 @@ def test_an_alias_may_read_the_other_keys(monkeypatch):
         return value * context["F_f1"] / context["v_star"]
 
     d_xi = schema.key("D_xi")
-    probe = schema.Alias("probe", "nN", "nN", "force", "test alias", to_base)
+    probe = schema.Alias("probe", "nN", "nN", "force", "test alias", to_base, needs=("F_f1", "v_star"))
     k = dataclasses.replace(d_xi, aliases=(*d_xi.aliases, probe))
     monkeypatch.setitem(schema._ALIASES, "probe", (k, probe))
     monkeypatch.setitem(ACCEPTED_KEYS["plant"], "probe", "nN")
@@ -145,6 +145,10 @@ def test_an_alias_may_read_the_other_keys(monkeypatch):
     assert loads_design(text.replace('sqrt_D_xi = "0.1 nN*s**0.5"', 'probe = "6 nN"')).plant.D_xi == 2.0
     with pytest.raises(DesignError, match="give either probe or sqrt_D_xi, not both"):
         loads_design(text.replace('a = "0.25 nm"', 'a = "0.25 nm"\nprobe = "1 nN"'))
+    needy = dataclasses.replace(probe, needs=("F_f1", "Da"))  # the file has no [uncertainty]
+    monkeypatch.setitem(schema._ALIASES, "probe", (k, needy))
+    with pytest.raises(DesignError, match=r"plant\.probe: needs Da in the file"):
+        loads_design(text.replace('sqrt_D_xi = "0.1 nN*s**0.5"', 'probe = "6 nN"'))
     table = schema.readme_table(tuple(k if e is d_xi else e for e in schema.KEYS))
     assert "`D_xi` / `sqrt_D_xi` / `probe`" in table
 

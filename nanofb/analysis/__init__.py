@@ -13,6 +13,7 @@ from ._control import estimator_system as estimator_system
 from ._control import law_system as law_system
 from ._control import loop_transfer as loop_transfer
 from ._control import plant_system as plant_system
+from ._control import sampled_law_system as sampled_law_system
 from ._control import sampled_plant_system as sampled_plant_system
 from ._covariance import CovarianceResult as CovarianceResult
 from ._covariance import PeriodicResult as PeriodicResult

@@ -35,8 +35,10 @@ Discrete-time estimators (``dt = Ts``) follow the convention of ``nanofb.estimat
 ``u_{k-1} - F_m,k/k_c``), ``du_prev`` (``u_{k-1}``), ``du`` (``u_k``, an algebraic loop with the
 law) and ``e`` (``x(t_k)``, read only by idealizations), output ``eh`` (``xhat_k``), all deviations
 in nm. :func:`closed_loop_system` closes them with :func:`sampled_plant_system` (zero-order hold,
-integrate-and-dump force) and the sampled law (trapezoidal integrator, as the simulator's
-``PaperLaw``). A new estimator plugs in with one entry of :data:`ESTIMATOR_SYSTEMS` (see its notes).
+integrate-and-dump force) and :func:`sampled_law_system` (trapezoidal integrator, as the simulator's
+``PaperLaw``). ``Ts=None`` means the design's sample period in every ``sampled_*`` function; the
+others are continuous time. A new estimator plugs in with one entry of :data:`ESTIMATOR_SYSTEMS`
+(see its notes).
 """
 
 from __future__ import annotations
@@ -48,7 +50,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from .._params import Design, DesignError
+from .._params import Design, DesignError, resolve_Ts
 from ..estimators import Direct, EstimatorChoice, Kalman
 
 __all__ = [
@@ -57,6 +59,7 @@ __all__ = [
     "plant_system",
     "sampled_plant_system",
     "law_system",
+    "sampled_law_system",
     "estimator_system",
     "controller_system",
     "closed_loop_system",
@@ -131,21 +134,31 @@ def plant_system(design: Design, *, theta: float = 0.0, theta_p: float | None = 
                          name="plant")
 
 
-def law_system(design: Design, *, theta: float = 0.0, Ts: float | None = None) -> Any:
+def law_system(design: Design, *, theta: float = 0.0) -> Any:
     """The linearized law ``u = [(2 pi F_f2 cos(theta)/a - k_x) xhat - k_I q]/k_c``, ``dq/dt = xhat``.
 
-    Input ``xhat``, output ``u``, state ``q`` (nominal parameters). With ``Ts`` the sampled law of
-    the simulator: ``q_k = q_{k-1} + Ts (xhat_{k-1} + xhat_k)/2``, state ``q_{k-1} + Ts xhat_{k-1}/2``.
+    Input ``xhat``, output ``u``, state ``q`` (nominal parameters); continuous time (the sampled
+    law is :func:`sampled_law_system`).
     """
     c = design.controller
     k_c = design.plant.k_c
     slope = (_lattice_law(design, theta) - c.k_x) / k_c
-    ctl = _control()
-    if Ts is None:
-        return ctl.ss([[0.0]], [[1.0]], [[-c.k_I / k_c]], [[slope]], states=["q"], inputs=["xhat"],
-                      outputs=["u"], name="law")
-    return ctl.ss([[1.0]], [[Ts]], [[-c.k_I / k_c]], [[slope - 0.5 * Ts * c.k_I / k_c]], dt=Ts, states=["q"],
-                  inputs=["xhat"], outputs=["u"], name="law")
+    return _control().ss([[0.0]], [[1.0]], [[-c.k_I / k_c]], [[slope]], states=["q"], inputs=["xhat"],
+                         outputs=["u"], name="law")
+
+
+def sampled_law_system(design: Design, *, theta: float = 0.0, Ts: float | None = None) -> Any:
+    """The sampled law of the simulator, ``dt = Ts`` (default the design's, as every ``sampled_*``).
+
+    ``q_k = q_{k-1} + Ts (xhat_{k-1} + xhat_k)/2`` (trapezoidal), state ``q_{k-1} + Ts xhat_{k-1}/2``;
+    input ``xhat``, output ``u`` as :func:`law_system`.
+    """
+    Ts = resolve_Ts(design, Ts)
+    c = design.controller
+    k_c = design.plant.k_c
+    slope = (_lattice_law(design, theta) - c.k_x) / k_c
+    return _control().ss([[1.0]], [[Ts]], [[-c.k_I / k_c]], [[slope - 0.5 * Ts * c.k_I / k_c]], dt=Ts,
+                         states=["q"], inputs=["xhat"], outputs=["u"], name="law")
 
 
 def _analysis_estimator(design: Design, *, theta: float, pade_order: int) -> Any:
@@ -262,7 +275,7 @@ def sampled_plant_system(design: Design, *, Ts: float | None = None, theta: floa
     outputs ``x`` (``x(t_k)``), ``v``, ``ye = u_{k-1} - F_m,k/k_c`` (the interval-averaged position
     the force implies, with the nominal ``k_c``) and ``u_prev``; ``dt = Ts`` (default the design's).
     """
-    Ts = design.controller.sample_period if Ts is None else float(Ts)
+    Ts = resolve_Ts(design, Ts)
     _, theta_p = _phases(design, theta, theta_p)
     m, k_c, c, lat = _plant_numbers(design, theta_p)
     kappa = k_c / design.plant.k_c
@@ -307,7 +320,7 @@ def controller_system(design: Design, estimator: Any = "paper", *, theta: float 
     """
     est = estimator_system(design, estimator, theta=theta, pade_order=pade_order)
     discrete = est.isdtime(strict=True)
-    law = law_system(design, theta=theta, Ts=est.dt if discrete else None)
+    law = sampled_law_system(design, theta=theta, Ts=est.dt) if discrete else law_system(design, theta=theta)
     names = list(est.input_labels)
     iu = names.index("u") if "u" in names else None
     w = [i for i, n in enumerate(names) if n != "u"]

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .._params import Design
+from .._params import Design, resolve_Ts
 from ..check._html import result_html
 from ..plot import PlotHandle
 
@@ -130,7 +130,7 @@ def settled_loop_map(design: Design, *, Ts: float | None = None) -> SettledLoopM
     SettledLoopMap
     """
     c, k_c = design.controller, design.plant.k_c
-    Ts = float(Ts) if Ts is not None else c.sample_period
+    Ts = resolve_Ts(design, Ts)
     if not Ts > 0:
         raise ValueError(f"Ts must be > 0, got {Ts}")
     g, h = c.k_x / k_c, c.k_I / k_c

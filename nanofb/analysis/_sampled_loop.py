@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from .._params import Design, DesignError
+from .._params import Design, DesignError, resolve_Ts
 from ..check._html import result_html
 from ..estimators import EstimatorChoice, FeedbackLaw, estimator_choice, sample_tip
 from ..plot._sampled_loop import plot_sampled_loop
@@ -242,7 +242,7 @@ def sampled_loop(
     """
     choice = estimator_choice(estimator, **estimator_params)
     law = FeedbackLaw(feedforward=feedforward)
-    Ts = float(Ts) if Ts is not None else design.controller.sample_period
+    Ts = resolve_Ts(design, Ts)
     if not (Ts > 0 and math.isfinite(Ts)):
         raise DesignError("controller.Ts", f"must be a positive number of seconds, got {Ts!r}")
     if isinstance(n_phases, bool) or not isinstance(n_phases, int) or n_phases < 1:

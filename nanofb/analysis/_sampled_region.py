@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from .. import _schema
-from .._params import Design
+from .._params import Design, resolve_Ts
 from ..check._html import result_html
 from ..estimators import EstimatorChoice, FeedbackLaw, estimator_choice
 from ..plot._sampled_loop import plot_sampled_region
@@ -90,7 +90,7 @@ def sampled_radius(
         gains = {k: v for k, v in vals.items() if k in ("T", "gamma_ft")}
         d = design.with_gains(**gains) if gains else design
         ch = type(choice)(**{**_est_fields(choice), **{k: v for k, v in vals.items() if k in est_names}})
-        ts = float(vals.get("Ts", Ts if Ts is not None else d.controller.sample_period))
+        ts = float(vals.get("Ts", resolve_Ts(d, Ts)))
         n_tot = ch.linear_model(d, Ts=ts, theta=0.0).n_states + 9
         per = max(1, int(_CHUNK_BYTES // (8.0 * n_tot * n_tot * theta.size * 4)))
         for start in range(0, len(idx), per):
@@ -258,14 +258,14 @@ def sampled_region(
             raise ValueError(f"{k}: an axis must be a finite, strictly increasing 1-D array of >= 2 values")
     if "Ts" in fixed:
         Ts = float(fixed.pop("Ts"))
-    gain_fixed = {k: float(v) for k, v in fixed.items() if k in ("k_x", "k_I", "T", "gamma_ft")}
+    gain_fixed = {k: float(v) for k, v in fixed.items() if k in _schema.REGION_AXES}
     est_fixed = {k: v for k, v in fixed.items() if k in est_names}
     if gain_fixed:
         design = design.with_gains(**gain_fixed)
     if est_fixed:
         choice = type(choice)(**{**_est_fields(choice), **est_fixed})
     (xn, xs), (yn, ys) = arrays.items()
-    Ts0 = float(Ts) if Ts is not None else design.controller.sample_period
+    Ts0 = resolve_Ts(design, Ts)
     X, Y = np.meshgrid(xs, ys)
     pts = {xn: X.ravel(), yn: Y.ravel()}
     radius, worst = sampled_radius(design, choice, feedforward, pts, Ts=Ts0, n_phases=n_phases)

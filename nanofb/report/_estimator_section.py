@@ -106,7 +106,7 @@ def estimator_section(
         ``rows`` (per run and window: predicted, measured, se, tolerance, agrees), ``slips``.
     """
     def key(d: Design) -> Design:  # the prediction does not depend on the noise
-        return replace(d, plant=replace(d.plant, D_xi=0.0, D_eta=0.0), name="")
+        return replace(d, plant=d.plant.noise_free(), name="")
 
     pred: PaperLoopPrediction = paper_estimator_bias(fb)
     preds = {key(fb): pred}

@@ -58,7 +58,7 @@ def regime_design(design: Design, regime: str) -> Design:
     if regime == "paper noise":
         return design
     if regime == "noise-free":
-        plant, tag = replace(design.plant, D_xi=0.0, D_eta=0.0), "noise-free"
+        plant, tag = design.plant.noise_free(), "noise-free"
     elif regime == "weak noise":
         plant, tag = replace(design.plant, D_xi=PRESETS["weak-noise"].plant.D_xi), "weak-Dxi"
     else:

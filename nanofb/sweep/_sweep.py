@@ -15,7 +15,7 @@ import numpy as np
 
 from .._config import open_progress_bar
 from .._design_file import design_to_toml
-from .._params import Design, DesignError
+from .._params import Design, DesignError, resolve_Ts
 from .._version import __version__
 from ..sim import CONTROLLERS, FRICTION_LAWS, MODELS, SCHEMES, CompiledController, ControllerEntry, simulate
 from ..sim._ensemble import default_dt
@@ -67,7 +67,7 @@ def plan_cost(designs: dict[int, Design], n_paths: int, t_end: float,
     """Cost of the cells ``designs``: base steps ``t_end/dt`` per path (refinement adds more) and samples."""
     steps, samples = [], []
     for d in designs.values():
-        Ts = float(options["Ts"]) if options.get("Ts") is not None else d.controller.sample_period
+        Ts = resolve_Ts(d, options.get("Ts"))
         dt = float(options["dt"]) if options.get("dt") is not None else default_dt(d, Ts)
         steps.append(t_end / dt)
         samples.append(t_end / Ts)

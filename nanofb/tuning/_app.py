@@ -20,6 +20,7 @@ import numpy as np
 
 from .._params import Design, DesignError, Uncertainty
 from .._presets import PRESETS
+from .._schema import FILE_UNITS
 from ..check import check_design
 from ..sim import CONTROLLERS, MIN_STATIONARY_PATHS
 from ._design_panel import DesignPanel
@@ -38,8 +39,7 @@ __all__ = ["GainTuner", "ANALYSIS_PARTS", "guarded_callback"]
 ANALYSIS_PARTS = ("check", "poles", "region")
 #: Failures a panel reports in the status line instead of raising.
 _REPORTED = (DesignError, ValueError, ArithmeticError, np.linalg.LinAlgError)
-_UNITS = {"Dk_c": "N/m", "DF_f0": "nN", "DF_f1": "nN", "DF_f2": "nN", "Dv_1": "nm/s", "Da": "nm",
-          "Dphi": "rad"}
+_UNITS = FILE_UNITS  # the uncertainty box's units: the design file's (nanofb._schema)
 
 
 class GainTuner:

@@ -22,7 +22,7 @@ __all__ = ["ShortSim", "short_sim", "noisy_ensemble", "deterministic"]
 
 def deterministic(design: Design, *, offset: float = 0.0) -> Design:
     """``design`` without thermal and measurement noise, started ``offset`` [nm] off ``x*(0)``."""
-    plant = replace(design.plant, D_xi=0.0, D_eta=0.0)
+    plant = design.plant.noise_free()
     initial = replace(design.initial, x0=design.initial.x0 + float(offset))
     return replace(design, plant=plant, initial=initial)
 

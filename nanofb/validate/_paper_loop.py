@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import brentq
 
-from .._params import Design
+from .._params import Design, resolve_Ts
 from ..analysis import slide_force
 from ..check._html import result_html
 from ..plot import PlotHandle
@@ -319,7 +319,7 @@ def paper_estimator_bias(design: Design, *, Ts: float | None = None) -> PaperLoo
     if not isinstance(design, Design):
         raise TypeError(f"design must be a Design, got {type(design).__name__}")
     c, p, tp = design.controller, design.plant, design.true_plant()
-    Ts = c.sample_period if Ts is None else float(Ts)
+    Ts = resolve_Ts(design, Ts)
     if not (math.isfinite(Ts) and Ts > 0):
         raise ValueError(f"Ts must be > 0, got {Ts!r}")
     vs = design.motion.v_star
