@@ -215,7 +215,7 @@ def parse_axis(text: str, option: str = "axis", *, keys: Mapping[str, str] | Non
                          f"got {lo_f:g} and {hi_f:g}")
     name = key.rsplit(".", 1)[-1]
     found = _schema.alias(name)
-    sign = found[1].sign if found else _schema.key(name).sign
+    sign = found[1].sign if found else _schema.key(name).sign if name in _schema.UNITS else "any"
     if check_sign and (sign == "positive" and not lo_f > 0 or sign == "nonnegative" and not lo_f >= 0):
         raise InputError(option, f"{key} must be {'> 0' if sign == 'positive' else '>= 0'}, got MIN = {lo}")
     return AxisText(key, lo_f, hi_f, n_i)

@@ -131,6 +131,25 @@ def _noise_line(key: str, value: float) -> str:
     return f'{key} = "{_number(value)} {FILE_UNITS[key]}"'
 
 
+def _section_lines(obj: object, section: str) -> list[str]:
+    """One line per key of ``section`` in schema order (:mod:`nanofb._schema`): a quantity in its
+    file unit (a noise as ``sqrt_`` when that prints exactly), a choice or boolean unless default."""
+    lines = []
+    for k in _schema.keys_of(section):
+        value = getattr(obj, k.name)
+        if value is None:
+            continue
+        if k.kind == "quantity":
+            root = any(a.name == f"sqrt_{k.name}" for a in k.aliases)
+            lines.append(_noise_line(k.name, value) if root else
+                         f'{k.name} = "{_number(value)} {FILE_UNITS[k.name]}"')
+        elif k.kind == "bool" and str(value).lower() != (k.default or "false"):
+            lines.append(f"{k.name} = {str(value).lower()}")
+        elif k.kind == "choice" and value != (k.default or k.choices[0]):
+            lines.append(f"{k.name} = {json.dumps(value)}")
+    return lines
+
+
 def example_toml(design: Design, *, description: str | None = None) -> str:
     """An editable design file for ``design`` in the design-file units (``nanofb example NAME``).
 
@@ -156,11 +175,7 @@ def example_toml(design: Design, *, description: str | None = None) -> str:
     ]
     if note:
         lines.append(f"description = {json.dumps(note)}")
-    p = design.plant
-    lines += ["", "[plant]"]
-    lines += [f'{k} = "{_number(getattr(p, k))} {FILE_UNITS[k]}"'
-              for k in ("k_c", "m", "F_f0", "F_f1", "F_f2", "v_1", "a")]
-    lines += [_noise_line("D_xi", p.D_xi), _noise_line("D_eta", p.D_eta)]
+    lines += ["", "[plant]"] + _section_lines(design.plant, "plant")
     lines += ["", "[motion]", f'v_star = "{_number(design.motion.v_star)} {FILE_UNITS["v_star"]}"']
     lines += ["", "[controller]"]
     c = design.controller

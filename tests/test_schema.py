@@ -194,7 +194,8 @@ def test_readme_table_rows():
 # ------------------------------------------------------------------ one entry is enough
 _NEW_KEY = '''
 KEYS = (*KEYS, Key("controller", "latency_probe", "test key: a loop latency", "s", "s", "time",
-                   (1e-9, 1.0), "nonnegative", default="none"))
+                   (1e-9, 1.0), "nonnegative", default="none"),
+        Key("plant", "law_probe", "test key: a friction law", kind="choice", choices=("smooth", "paper")))
 _check_keys(KEYS)
 '''
 
@@ -227,6 +228,16 @@ with contextlib.redirect_stdout(out), contextlib.suppress(SystemExit):
 print("help", "controller.latency_probe [s]" in " ".join(out.getvalue().split()))
 readme = open(sys.argv[2], encoding="utf-8").read()
 print("readme", [r for r in with_table(readme).splitlines() if "latency_probe" in r])
+from dataclasses import replace
+law = replace(d, plant=replace(d.plant, law_probe="paper"))
+print("example", [line for line in example_toml(law).splitlines() if "law_probe" in line])
+written = design_to_toml(law).count('law_probe = "paper"')
+print("choice", loads_design(example_toml(law)).plant.law_probe, written)
+try:
+    loads_design(example_toml(law).replace('"paper"', '"bogus"'))
+except DesignError as exc:
+    print("refused", exc)
+print("default", [line for line in example_toml(d).splitlines() if "law_probe" in line])
 '''
 
 
@@ -242,7 +253,10 @@ def test_a_key_added_in_one_place_appears_everywhere(tmp_path):
     params = (pkg / "_params.py").read_text(encoding="utf-8")
     field = "    kalman_disturbance: float | None = None\n"
     assert params.count(field) == 1
-    (pkg / "_params.py").write_text(params.replace(field, field + "    latency_probe: float | None = None\n"),
+    params = params.replace(field, field + "    latency_probe: float | None = None\n")
+    noise = "    D_eta: float\n"
+    assert params.count(noise) == 1
+    (pkg / "_params.py").write_text(params.replace(noise, noise + '    law_probe: str = "smooth"\n'),
                                     encoding="utf-8")
     env = {**os.environ, "PYTHONPATH": str(tmp_path), "NANOFB_NO_CACHE": "1", "PYTHONDONTWRITEBYTECODE": "1"}
     run = subprocess.run([sys.executable, "-c", _PROBE, str(pkg), str(ROOT / "README.md")],
@@ -255,6 +269,8 @@ def test_a_key_added_in_one_place_appears_everywhere(tmp_path):
     assert "written ['latency_probe = \"0.002 s\"']" in out and "sweep s\n" in out and "help True\n" in out
     row = "| `controller` | `latency_probe` | `s` | none | test key: a loop latency | 1e-9 to 1 |"
     assert f"readme [{row!r}]" in out
+    assert "example ['law_probe = \"paper\"']" in out and "choice paper 1\n" in out and "default []\n" in out
+    assert "plant.law_probe: expected one of 'smooth', 'paper', got 'bogus'" in out
     # and in this package, without the entry, none of it
     assert "latency_probe" not in RANGES and "controller.latency_probe" not in SWEEP_KEYS
     with pytest.raises(DesignError, match="unknown key"):

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from .._params import Design, Spec, Uncertainty
+from .._schema import FILE_UNITS
 from ..validate import box_corners
 from ._screen import Candidate, Prediction, SearchBox, candidates, predict, round_sig, search_box, slip_index
 
@@ -200,8 +201,9 @@ def spec_limits(design: Design, spec: Spec | None = None) -> LimitReport:
     noise_fail = [k for k in ("sigma_x", "velocity_noise") if ratios.get(k, 0.0) >= 1.0]
     if noise_fail:
         need_eta = _needed_noise(preds, spec, nominal, "D_eta")
-        key, need, unit = ("D_eta", need_eta, "nN**2*s") if need_eta > 0 else \
-            ("D_xi", _needed_noise(preds, spec, nominal, "D_xi"), "nN**2*s")
+        key, need = (("D_eta", need_eta) if need_eta > 0 else
+                     ("D_xi", _needed_noise(preds, spec, nominal, "D_xi")))
+        unit = FILE_UNITS[key]
         have = getattr(design.plant, key)
         for item in noise_fail:
             if item == "sigma_x":

@@ -23,6 +23,7 @@ from typing import Any
 
 from .._config import CostError
 from .._params import Design, Spec
+from .._schema import FILE_UNITS
 from ..sim import simulation_cost
 from ..validate import ValidationResult, default_t_end, validate_design
 from ._limits import Limit, LimitReport, spec_limits
@@ -69,7 +70,8 @@ class DesignSearch:
         c = self.design.controller
         lines = [f"nanofb design --validate: {'VALIDATED' if self.validated else 'NOT validated'}",
                  f"estimator {c.estimator}, feed-forward {'on' if c.feedforward else 'off'}, "
-                 f"k_x = {c.k_x:.6g} N/m, k_I = {c.k_I:.6g} N/(m*s), Ts = {c.sample_period:.6g} s",
+                 f"k_x = {c.k_x:.6g} {FILE_UNITS['k_x']}, k_I = {c.k_I:.6g} {FILE_UNITS['k_I']}, "
+                 f"Ts = {c.sample_period:.6g} s",
                  self.validation.summary_line() if self.validation else "not simulated (see tried)", ""]
         if self.validation is not None:
             lines += self.validation.check.table().splitlines()

@@ -7,6 +7,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .._schema import FILE_UNITS
+
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
@@ -89,7 +91,7 @@ def tuning_figure(design: Design, *, check: CheckResult, poles: PoleMap, region:
     check.plot(ax=ax_c)
     ax_c.tick_params(axis="y", labelsize=7)
     c = design.controller
-    fig.suptitle(f"{design.name}: k_x = {c.k_x:.3g} N/m, k_I = {c.k_I:.3g} N/(m*s), T = {c.T:.3g} s, "
-                 f"gamma_ft = {c.gamma_ft:.3g} 1/s" + (", with uncertainty" if design.uncertainty else ""),
+    gains = ", ".join(f"{k} = {getattr(c, k):.3g} {FILE_UNITS[k]}" for k in ("k_x", "k_I", "T", "gamma_ft"))
+    fig.suptitle(f"{design.name}: {gains}" + (", with uncertainty" if design.uncertainty else ""),
                  fontsize=11)
     return fig
