@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from .._design_file import design_to_toml
-from .._params import Design, DesignError
+from .._params import Design, DesignError, resolve_Ts
 from .._version import __version__
 from ..estimators import Direct, Kalman
 from ..sim import ControllerEntry, PaperEstimator, design_controller, law_params
@@ -85,7 +85,7 @@ def controller_document(design: Design, *, controller: str | ControllerEntry | N
                           f"position or is not a feedback law); exportable: {', '.join(EXPORTABLE)}")
     opts = entry.kwargs
     ff = bool(opts.pop("feedforward", True))
-    Ts = float(Ts) if Ts is not None else design.controller.sample_period
+    Ts = resolve_Ts(design, Ts)
     if not (math.isfinite(Ts) and Ts > 0):
         raise DesignError("Ts", f"must be a positive number of seconds, got {Ts!r}")
     lp = law_params(design, Ts=Ts, feedforward=ff)
