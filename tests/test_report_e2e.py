@@ -142,7 +142,7 @@ def _quick_runner(seed=3):
 
 
 def test_every_trajectory_claim_is_decided_somewhere(repro):
-    from nanofb.report._regimes import REGIMES, TRAJECTORY_CLAIMS
+    from nanofb.report._regimes import NOISE_REGIMES, TRAJECTORY_CLAIMS
 
     text = repro.report.read_text()
     assert "## The paper's trajectory claims, decided per noise regime" in text
@@ -150,7 +150,7 @@ def test_every_trajectory_claim_is_decided_somewhere(repro):
     assert [r.claim.key for r in rows] == list(TRAJECTORY_CLAIMS)
     numbers = repro.extra["regime_numbers"]
     for row in rows:
-        assert [c.regime for c in row.cells] == list(REGIMES)
+        assert [c.regime for c in row.cells] == list(NOISE_REGIMES)
         assert row.decided, row.claim.key  # never "not checkable" in every regime
         for c in row.cells:
             if c.verdict == "not checkable":  # only where the noise floor shown makes it undecidable

@@ -14,7 +14,7 @@ from nanofb.report._estimator_section import explained
 from nanofb.report._markdown import conclusion_lines
 from nanofb.report._noise_section import NOISE_PLAN, NOISE_PLAN_QUICK, effective_noise, figure_verdicts
 from nanofb.report._regimes import (
-    REGIMES,
+    NOISE_REGIMES,
     RegimeCell,
     regime_design,
     slip_verdict,
@@ -80,7 +80,7 @@ def test_regime_designs_change_only_the_noise():
         regime_design(d, "loud")
     with pytest.raises(ValueError):
         RegimeCell("loud", "reproduced", "")
-    assert REGIMES == ("noise-free", "weak noise", "paper noise")
+    assert NOISE_REGIMES == ("noise-free", "weak noise", "paper noise")
 
 
 def test_figure_verdicts_and_bracket():

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from ._regimes import REGIMES, RegimeRow
+from ._regimes import NOISE_REGIMES, RegimeRow
 from ._sampled_section import HOT_TIP_GAINS
 
 __all__ = ["conclusions"]
@@ -25,9 +25,9 @@ def _verdicts_in(row: RegimeRow, verdict: str) -> list[str]:
 
 def _open_loop(regimes: dict[str, RegimeRow], numbers: dict[str, Any]) -> str:
     sm, st = regimes["open_loop_smooth"], regimes["open_loop_stickslip"]
-    both = [r for r in REGIMES if sm.cell(r).verdict == st.cell(r).verdict == "reproduced"]
-    differs = [r for r in REGIMES if "differs" in (sm.cell(r).verdict, st.cell(r).verdict)]
-    undecided = [r for r in REGIMES if r not in differs and "not checkable" in (sm.cell(r).verdict,
+    both = [r for r in NOISE_REGIMES if sm.cell(r).verdict == st.cell(r).verdict == "reproduced"]
+    differs = [r for r in NOISE_REGIMES if "differs" in (sm.cell(r).verdict, st.cell(r).verdict)]
+    undecided = [r for r in NOISE_REGIMES if r not in differs and "not checkable" in (sm.cell(r).verdict,
                                                                                  st.cell(r).verdict)]
     floors = [numbers[r]["slip"]["sticky"].noise_floor for r in undecided if numbers[r]["slip"]["sticky"]]
     parts = []

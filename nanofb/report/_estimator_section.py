@@ -82,43 +82,25 @@ def _windows(t_end: float) -> list[tuple[float, float]]:
     return [w for i, w in enumerate(cands) if w[1] <= t_end + 1e-9 and w[0] >= 0 and w not in cands[:i]]
 
 
-def estimator_section(
-    fb: Design, runs: dict[str, tuple[Design, SimResult]], out: Path, figures: dict[str, Path]
-) -> tuple[str, dict[str, Any]]:
-    """Prediction of the ``paper`` controller's tracking error and slips against the report's runs.
+def _noise_free_key(d: Design) -> Design:
+    """``d`` without noise and name: the prediction does not depend on either."""
+    return replace(d, plant=replace(d.plant, D_xi=0.0, D_eta=0.0), name="")
 
-    Parameters
-    ----------
-    fb : Design
-        The paper's feedback design (its prediction is the section's reference).
-    runs : dict
-        Label -> (design, ``paper`` run); the label ``noise-free`` (a deterministic run over the
-        paper's 20 s) also gives the slips and the figure.
-    out : Path
-        Folder of ``paper_estimator.png``.
-    figures : dict
-        Gets ``paper_estimator``.
 
-    Returns
-    -------
-    (str, dict)
-        Markdown and the numbers: ``prediction`` (dict of :class:`PaperLoopPrediction`),
-        ``rows`` (per run and window: predicted, measured, se, tolerance, agrees), ``slips``.
-    """
-    def key(d: Design) -> Design:  # the prediction does not depend on the noise
-        return replace(d, plant=replace(d.plant, D_xi=0.0, D_eta=0.0), name="")
-
-    pred: PaperLoopPrediction = paper_estimator_bias(fb)
-    preds = {key(fb): pred}
+def _agreement(
+    fb: Design, pred: PaperLoopPrediction, runs: dict[str, tuple[Design, SimResult]]
+) -> tuple[list[dict[str, Any]], list[list[str]]]:
+    """Per run and window, the prediction against the measurement: the numbers and the table rows."""
+    preds = {_noise_free_key(fb): pred}
     rows, table = [], []
     for label, (design, res) in runs.items():
         if res.n_ok < 1:
             table.append([label, "-", "-", "every path stopped", "-", "-", "-", "-"])
             continue
         p = (
-            preds[key(design)]
-            if key(design) in preds
-            else preds.setdefault(key(design), paper_estimator_bias(design))
+            preds[_noise_free_key(design)]
+            if _noise_free_key(design) in preds
+            else preds.setdefault(_noise_free_key(design), paper_estimator_bias(design))
         )
         t_end = float(res.ds["time"].values[-1])
         for w in _windows(t_end) if label == "noise-free" else [(0.5 * t_end, t_end)]:
@@ -152,25 +134,12 @@ def estimator_section(
                     f"{m.lowest_root_fraction:.3f}",
                 ]
             )
-    misses = [r for r in rows if not r["agrees"]]
-    notes = [
-        f"`{r['run']}` ({r['window'][0]:g}-{r['window'][1]:g} s): the lock holds (feed-forward "
-        f"{r['measurement']['feedforward']:.3g} nN, lowest root in "
-        f"{100 * r['measurement']['lowest_root_fraction']:.3g} % of the samples) but the plant does not "
-        f"slide on the noise-free orbit: its mean push is {r['measurement']['push_force']:.3g} nN against "
-        f"F_slide = {r['F_slide']:.3g} nN"
-        for r in misses
-    ]
-    slip = {}
-    if "noise-free" in runs and runs["noise-free"][1].n_ok >= 1:
-        d, r = runs["noise-free"]
-        t_end = float(r.ds["time"].values[-1])
-        slip = slips(
-            r, d.true_plant().a, d.motion.v_star, after=pred.release_time, window=(t_end - 4.0, t_end)
-        )
-        h = pred.plot(t_end=t_end, results=r)
-        figures["paper_estimator"] = _figures.save(h.figure, out / "paper_estimator.png")
-    lines = [
+    return rows, table
+
+
+def _mechanism(fb: Design, pred: PaperLoopPrediction) -> list[str]:
+    """The lock explained, with the predicted numbers (Markdown lines)."""
+    return [
         '<a id="estimator"></a>',
         "## Why the paper's estimator leaves a mean error and slips",
         "",
@@ -199,6 +168,59 @@ def estimator_section(
         f"loose. The slips peak near {pred.v_peak:.2g} nm/s for about a microsecond, so a sampled velocity "
         "(the 813 nm/s of an earlier report) is no measure of them.",
         "",
+    ]
+
+
+def _noise_free_slips(
+    runs: dict[str, tuple[Design, SimResult]], pred: PaperLoopPrediction, out: Path, figures: dict[str, Path]
+) -> dict[str, float]:
+    """Slips of the ``noise-free`` run (empty without one) and its figure ``paper_estimator.png``."""
+    if "noise-free" not in runs or runs["noise-free"][1].n_ok < 1:
+        return {}
+    d, r = runs["noise-free"]
+    t_end = float(r.ds["time"].values[-1])
+    slip = slips(r, d.true_plant().a, d.motion.v_star, after=pred.release_time, window=(t_end - 4.0, t_end))
+    h = pred.plot(t_end=t_end, results=r)
+    figures["paper_estimator"] = _figures.save(h.figure, out / "paper_estimator.png")
+    return slip
+
+
+def estimator_section(
+    fb: Design, runs: dict[str, tuple[Design, SimResult]], out: Path, figures: dict[str, Path]
+) -> tuple[str, dict[str, Any]]:
+    """Prediction of the ``paper`` controller's tracking error and slips against the report's runs.
+
+    Parameters
+    ----------
+    fb : Design
+        The paper's feedback design (its prediction is the section's reference).
+    runs : dict
+        Label -> (design, ``paper`` run); the label ``noise-free`` (a deterministic run over the
+        paper's 20 s) also gives the slips and the figure.
+    out : Path
+        Folder of ``paper_estimator.png``.
+    figures : dict
+        Gets ``paper_estimator``.
+
+    Returns
+    -------
+    (str, dict)
+        Markdown and the numbers: ``prediction`` (dict of :class:`PaperLoopPrediction`),
+        ``rows`` (per run and window: predicted, measured, se, tolerance, agrees), ``slips``.
+    """
+    pred: PaperLoopPrediction = paper_estimator_bias(fb)
+    rows, table = _agreement(fb, pred, runs)
+    misses = [r for r in rows if not r["agrees"]]
+    notes = [
+        f"`{r['run']}` ({r['window'][0]:g}-{r['window'][1]:g} s): the lock holds (feed-forward "
+        f"{r['measurement']['feedforward']:.3g} nN, lowest root in "
+        f"{100 * r['measurement']['lowest_root_fraction']:.3g} % of the samples) but the plant does not "
+        f"slide on the noise-free orbit: its mean push is {r['measurement']['push_force']:.3g} nN against "
+        f"F_slide = {r['F_slide']:.3g} nN"
+        for r in misses
+    ]
+    slip = _noise_free_slips(runs, pred, out, figures)
+    lines = _mechanism(fb, pred) + [
         "Prediction against the report's own `paper` runs (mean of x - x* over the window, nm; the tolerance "
         "is the prediction's bound on big-slip episodes, plus 3 standard errors for noisy runs):",
         "",

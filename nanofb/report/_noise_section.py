@@ -184,6 +184,56 @@ def _flag_text(flag: int) -> str:
     return {1: "stick-slip", 0: "no stick-slip", -1: "undecidable", -2: "not evaluated"}[flag]
 
 
+def _table_rows(
+    cells: dict[str, list[dict[str, Any]]],
+    extra_points: dict[str, dict[float, dict[str, Any]]],
+    verdicts: dict[float, bool | None],
+) -> list[list[str]]:
+    """One row per ``D_xi`` of the sweeps and the regime runs: each sweep's index and the verdict."""
+    rows = []
+    all_d = sorted(
+        {c["D_xi"] for cs in cells.values() for c in cs} | {d for pts in extra_points.values() for d in pts}
+    )
+    for d in all_d:
+        row = [f"{d:.3g}", f"{math.sqrt(d):.3g}"]
+        for name in ("sticky", "smooth", "paper"):
+            c = next((c for c in cells[name] if c["D_xi"] == d), None)
+            p = extra_points.get(name, {}).get(d)
+            if c is not None and not c["failure"]:
+                row.append(f"{c['index']:.3g} (floor {c['noise_floor']:.2g}): {_flag_text(c['flag'])}")
+            elif c is not None:
+                row.append(f"no statistics: {c['failure']}")
+            elif p is not None:
+                row.append(
+                    f"{p['index']:.3g} (floor {p['noise_floor']:.2g}): {_flag_text(p['flag'])} [{p['note']}]"
+                )
+            else:
+                row.append("-")
+        v = verdicts.get(d)
+        row.append({True: "**yes**", False: "no", None: "undecidable"}[v] if d in verdicts else "-")
+        rows.append(row)
+    return rows
+
+
+def _statement(eff: dict[str, Any], paper_D_xi: float) -> str:
+    """The bracket of the paper's effective noise in one sentence."""
+    if eff["below"] is not None and eff["above"] is not None:
+        return (
+            f"The paper's open-loop figure (a sawtooth at 15 nN beside smooth sliding at 0.25 nN) "
+            f"appears for D_xi <= {eff['below']:.3g} nN^2 s and not from {eff['above']:.3g} nN^2 s on: "
+            f"its simulation had sqrt(D_xi) ~ {eff['sqrt_estimate']:.2g} nN s^1/2 (between "
+            f"{eff['sqrt_below']:.2g} and {eff['sqrt_above']:.2g}), "
+            f"{math.sqrt(paper_D_xi) / eff['sqrt_estimate']:.3g} times below the stated "
+            f"{math.sqrt(paper_D_xi):.2g} nN s^1/2."
+        )
+    if eff["below"] is not None:
+        return (
+            f"The paper's open-loop figure appears at every swept D_xi up to {eff['below']:.3g} nN^2 s; "
+            "the sweep finds no upper end (more cells are needed)."
+        )
+    return "The paper's open-loop figure appears at no swept D_xi > 0."
+
+
 def noise_section(
     designs: dict[str, Design],
     extra_points: dict[str, dict[float, dict[str, Any]]],
@@ -230,47 +280,11 @@ def noise_section(
             flags[name].setdefault(d, p["flag"])
     verdicts = figure_verdicts(flags["smooth"], flags["sticky"])
     eff = effective_noise({d: v for d, v in verdicts.items() if d > 0})
-    rows = []
-    all_d = sorted(
-        {c["D_xi"] for cs in cells.values() for c in cs} | {d for pts in extra_points.values() for d in pts}
-    )
-    for d in all_d:
-        row = [f"{d:.3g}", f"{math.sqrt(d):.3g}"]
-        for name in ("sticky", "smooth", "paper"):
-            c = next((c for c in cells[name] if c["D_xi"] == d), None)
-            p = extra_points.get(name, {}).get(d)
-            if c is not None and not c["failure"]:
-                row.append(f"{c['index']:.3g} (floor {c['noise_floor']:.2g}): {_flag_text(c['flag'])}")
-            elif c is not None:
-                row.append(f"no statistics: {c['failure']}")
-            elif p is not None:
-                row.append(
-                    f"{p['index']:.3g} (floor {p['noise_floor']:.2g}): {_flag_text(p['flag'])} [{p['note']}]"
-                )
-            else:
-                row.append("-")
-        v = verdicts.get(d)
-        row.append({True: "**yes**", False: "no", None: "undecidable"}[v] if d in verdicts else "-")
-        rows.append(row)
+    rows = _table_rows(cells, extra_points, verdicts)
     t_s, w_s = plan.size("sticky")
     t_m, w_m = plan.size("smooth")
     t_p, w_p = plan.size("paper")
-    if eff["below"] is not None and eff["above"] is not None:
-        stated = (
-            f"The paper's open-loop figure (a sawtooth at 15 nN beside smooth sliding at 0.25 nN) "
-            f"appears for D_xi <= {eff['below']:.3g} nN^2 s and not from {eff['above']:.3g} nN^2 s on: "
-            f"its simulation had sqrt(D_xi) ~ {eff['sqrt_estimate']:.2g} nN s^1/2 (between "
-            f"{eff['sqrt_below']:.2g} and {eff['sqrt_above']:.2g}), "
-            f"{math.sqrt(paper_D_xi) / eff['sqrt_estimate']:.3g} times below the stated "
-            f"{math.sqrt(paper_D_xi):.2g} nN s^1/2."
-        )
-    elif eff["below"] is not None:
-        stated = (
-            f"The paper's open-loop figure appears at every swept D_xi up to {eff['below']:.3g} nN^2 s; "
-            "the sweep finds no upper end (more cells are needed)."
-        )
-    else:
-        stated = "The paper's open-loop figure appears at no swept D_xi > 0."
+    stated = _statement(eff, paper_D_xi)
     ends = _bracket_ends(cells, eff)
     md = [
         '<a id="noise"></a>',

@@ -22,7 +22,7 @@ from ._markdown import md_table
 from ._sections import ESTIMATORS
 
 __all__ = [
-    "REGIMES",
+    "NOISE_REGIMES",
     "TRAJECTORY_CLAIMS",
     "RegimeCell",
     "RegimeRow",
@@ -37,7 +37,7 @@ __all__ = [
 ]
 
 #: The regimes, in the order of the report's columns.
-REGIMES = ("noise-free", "weak noise", "paper noise")
+NOISE_REGIMES = ("noise-free", "weak noise", "paper noise")
 #: The claims of the paper about trajectories (keys of :data:`PAPER_CLAIMS`).
 TRAJECTORY_CLAIMS = ("open_loop_smooth", "open_loop_stickslip", "feedback_suppresses", "robust_tracking")
 #: Duration of the noise-free runs [s]: the paper's 20 s (deterministic, so cheap).
@@ -62,7 +62,7 @@ def regime_design(design: Design, regime: str) -> Design:
     elif regime == "weak noise":
         plant, tag = replace(design.plant, D_xi=PRESETS["weak-noise"].plant.D_xi), "weak-Dxi"
     else:
-        raise ValueError(f"unknown regime {regime!r}; known: {', '.join(REGIMES)}")
+        raise ValueError(f"unknown regime {regime!r}; known: {', '.join(NOISE_REGIMES)}")
     out = replace(design, plant=plant, name=f"{design.name}@{tag}")
     for preset in PRESETS.values():  # a preset in all but its name is that preset (its runs are shared)
         if replace(out, name=preset.name) == preset:
@@ -93,15 +93,15 @@ class RegimeCell:
     computed: str
 
     def __post_init__(self) -> None:
-        if self.regime not in REGIMES:
-            raise ValueError(f"RegimeCell.regime must be one of {REGIMES}, got {self.regime!r}")
+        if self.regime not in NOISE_REGIMES:
+            raise ValueError(f"RegimeCell.regime must be one of {NOISE_REGIMES}, got {self.regime!r}")
         if self.verdict not in ("reproduced", "differs", "not checkable"):
             raise ValueError(f"RegimeCell.verdict: unknown verdict {self.verdict!r}")
 
 
 @dataclass(frozen=True)
 class RegimeRow:
-    """One claim of the paper with its verdict in each regime (order of :data:`REGIMES`)."""
+    """One claim of the paper with its verdict in each regime (order of :data:`NOISE_REGIMES`)."""
 
     claim: Claim
     cells: tuple[RegimeCell, ...]
@@ -206,7 +206,7 @@ def decide_regimes(
     a = designs["uncertain"].true_plant().a
     cells: dict[str, list[RegimeCell]] = {k: [] for k in TRAJECTORY_CLAIMS}
     numbers: dict[str, Any] = {}
-    for regime in REGIMES:
+    for regime in NOISE_REGIMES:
         if regime == "paper noise":
             runs = dict(paper_runs)
         else:
@@ -288,7 +288,7 @@ def regimes_markdown(rows: list[RegimeRow], numbers: dict[str, Any]) -> str:
             f"{t['fb_paper']:g} s (feedback)"
         )
 
-    sizes = "; ".join(f"{r}: {numbers[r]['n_paths']} paths x {durations(r)}" for r in REGIMES)
+    sizes = "; ".join(f"{r}: {numbers[r]['n_paths']} paths x {durations(r)}" for r in NOISE_REGIMES)
     table = [
         [f"{row.claim.statement} (`{row.claim.source}`)"]
         + [f"**{c.verdict}**: {c.computed}" for c in row.cells]
@@ -307,7 +307,7 @@ def regimes_markdown(rows: list[RegimeRow], numbers: dict[str, Any]) -> str:
             "windows: the second half of each run (the tip is pinned until the push reaches the force that "
             "breaks it loose, about 8 s in the 15 nN open loop without noise). " + threshold_note(),
             "",
-            md_table(["claim", *REGIMES], table),
+            md_table(["claim", *NOISE_REGIMES], table),
             "",
             "Open loop u = v* t (the paper's `Plot of the motion of the sample pushed by constant control`): "
             "ideal trajectory red with plus signs, F_f2 = 0.25 nN green dashed with triangles, 15 nN blue "

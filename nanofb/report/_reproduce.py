@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -11,40 +10,25 @@ from typing import Any
 from .._io import output_dir
 from .._params import Design
 from .._presets import PRESETS
-from ..check import CheckResult, Condition, check_design
+from ..check import CheckResult, check_design
 from ..sim import MIN_STATIONARY_PATHS, SimResult
-from ..validate import STICK_SLIP_THRESHOLD, Runner, RunSettings, StickSlip, linear_prediction, stick_slip
+from ..validate import Runner, RunSettings, StickSlip, stick_slip
 from . import _figures
-from ._claims import PAPER_CLAIMS, Claim
+from ._check_section import checks_markdown
+from ._claims_section import Row, claim_rows, claims_markdown
 from ._conclusions import conclusions as make_conclusions
 from ._estimator_section import estimator_section
+from ._intro_section import intro_markdown
 from ._markdown import write_report
 from ._noise_section import NOISE_PLAN, NOISE_PLAN_QUICK, noise_section, regime_point
-from ._regimes import (
-    REGIMES,
-    decide_regimes,
-    regime_design,
-    regimes_markdown,
-    slip_verdict,
-    suppression_verdict,
-    tracking_verdict,
-)
+from ._regimes import NOISE_REGIMES, decide_regimes, regime_design, regimes_markdown
+from ._runs_section import runs_markdown
 from ._sampled_section import sampled_data_section
 from ._sections import ESTIMATORS, analysis_section, weak_noise_section, weak_run_size
+from ._statistics_section import statistics_markdown
 from ._works_section import default_design_file, works_section
 
-__all__ = ["Row", "Reproduction", "reproduce", "ESTIMATORS", "printed_match"]
-
-
-@dataclass(frozen=True)
-class Row:
-    """One line of the claims table: the paper's value, nanofb's, and the verdict."""
-
-    claim: Claim
-    quoted: str
-    computed: str
-    verdict: str  # "reproduced", "differs" or "not checkable"
-    why: str
+__all__ = ["Reproduction", "reproduce", "ESTIMATORS"]
 
 
 @dataclass
@@ -72,25 +56,6 @@ class Reproduction:
             if r.claim.key == key:
                 return r
         raise KeyError(key)
-
-
-def printed_match(computed: float, quoted: float) -> bool:
-    """True when ``computed`` rounds to ``quoted`` at the precision the paper printed.
-
-    The paper prints one or two significant digits (``0.05``, ``0.38``); a value
-    is reproduced when it lies within half a unit of the last printed digit.
-    """
-    text = f"{quoted:g}"
-    decimals = len(text.split(".")[1]) if "." in text else 0
-    return abs(computed - quoted) <= 0.5 * 10 ** (-decimals) + 1e-12
-
-
-def _g(x: float, unit: str = "") -> str:
-    return f"{x:.3g} {unit}".strip() if math.isfinite(x) else str(x)
-
-
-def _cond_rows(res: CheckResult) -> dict[str, Condition]:
-    return {c.name: c for c in res.conditions}
 
 
 def reproduce(
@@ -146,91 +111,142 @@ def reproduce(
     if design_file is None:
         design_file = default_design_file()
     runner = Runner(settings)
-    fb, unc = PRESETS["paper-feedback"], PRESETS["paper-uncertain"]
-    smooth, sticky = PRESETS["paper-open-loop-smooth"], PRESETS["paper-open-loop-stickslip"]
-    weak = (PRESETS["weak-noise"], PRESETS["weak-noise-fast"])
-    runner.preflight("reproduce", [(smooth, "open-loop"), (sticky, "open-loop"), (unc, "open-loop")]
-                     + [(d, est) for d in (fb, unc, *weak) for est in ESTIMATORS])
-    checks = {d.name: check_design(d) for d in (fb, unc, PRESETS["weak-noise"], PRESETS["weak-noise-fast"])}
-    v_star = fb.motion.v_star
+    d = _PaperDesigns.from_presets()
+    runner.preflight("reproduce", [(x, "open-loop") for x in (d.smooth, d.sticky, d.uncertain)]
+                     + [(x, est) for x in (d.feedback, d.uncertain, *d.weak) for est in ESTIMATORS])
+    checks = {x.name: check_design(x) for x in (d.feedback, d.uncertain, *d.weak)}
+    runs = _paper_noise_runs(runner, d)
+    regime_rows, regime_numbers = decide_regimes(runner, d.by_kind(), runs.by_key())
+    figures = _regime_figures(regime_numbers, out, d.feedback.motion.v_star)
+    sections = _run_sections(d, runner, regime_numbers, out, figures, quick=quick,
+                             design_file=None if design_file is None else Path(design_file))
+    slip = runs.slip(d)
+    stats, stats_unc = runs.stationary()
+    rows = claim_rows(d.feedback, d.uncertain, checks, slip, stats, stats_unc)
+    numbers = {key: extra for key, (_, extra) in sections.items()}
+    conclusions = make_conclusions(rows=rows, regimes=regime_rows, regime_numbers=regime_numbers,
+                                   checks=checks, weak=numbers["weak_noise"], sampled=numbers["sampled_data"],
+                                   noise=numbers["noise"], estimator=numbers["estimator"],
+                                   works=numbers["works"])
+    regime_summary = {r: {k: v for k, v in n.items() if k != "runs"} for r, n in regime_numbers.items()}
+    extra = {"stick_slip": slip, "stationary": stats, "stationary_uncertain": stats_unc,
+             **{k: numbers[k] for k in ("analysis", "weak_noise", "sampled_data")},
+             "regimes": regime_rows, "regime_numbers": regime_summary,
+             **{k: numbers[k] for k in ("noise", "estimator", "works")}}
+    result = Reproduction(out=out, rows=rows, figures=figures, checks=checks, runs=runner.log,
+                          conclusions=conclusions, wall_time_s=time.perf_counter() - t_start, quick=quick,
+                          extra=extra)
+    md = {key: text for key, (text, _) in sections.items()}
+    write_report(result.report, (
+        intro_markdown(quick=quick, settings=settings, conclusions=conclusions),
+        claims_markdown(rows),
+        regimes_markdown(regime_rows, regime_numbers),
+        md["noise"], md["estimator"], md["works"],
+        statistics_markdown(stats, stats_unc, slip),
+        checks_markdown(checks),
+        md["analysis"], md["weak_noise"], md["sampled_data"],
+        runs_markdown(result.runs, result.wall_time_s),
+    ))
+    return result
 
-    # --- simulations at the paper's noise ----------------------------------------------
-    open_runs = {
-        "F_f2 = 0.25 nN": runner.run(smooth, "open-loop"),
-        "F_f2 = 15 nN": runner.run(sticky, "open-loop"),
-    }
-    nominal = {"open-loop": open_runs["F_f2 = 15 nN"]}
-    uncertain = {"open-loop": runner.run(unc, "open-loop")}
+
+@dataclass(frozen=True)
+class _PaperDesigns:
+    """The presets the reproduction runs."""
+
+    feedback: Design
+    uncertain: Design
+    smooth: Design
+    sticky: Design
+    weak: tuple[Design, Design]
+
+    @classmethod
+    def from_presets(cls) -> _PaperDesigns:
+        return cls(feedback=PRESETS["paper-feedback"], uncertain=PRESETS["paper-uncertain"],
+                   smooth=PRESETS["paper-open-loop-smooth"], sticky=PRESETS["paper-open-loop-stickslip"],
+                   weak=(PRESETS["weak-noise"], PRESETS["weak-noise-fast"]))
+
+    def by_kind(self) -> dict[str, Design]:
+        """The designs by the kinds of :func:`~nanofb.report._regimes.decide_regimes`."""
+        return {"smooth": self.smooth, "sticky": self.sticky, "feedback": self.feedback,
+                "uncertain": self.uncertain}
+
+
+@dataclass(frozen=True)
+class _PaperNoiseRuns:
+    """The ensembles at the paper's noise: both open loops, and every estimator on both plants."""
+
+    smooth: SimResult
+    sticky: SimResult
+    nominal: dict[str, SimResult]  # "open-loop" (the 15 nN one) and each estimator
+    uncertain: dict[str, SimResult]  # "open-loop" and each estimator
+
+    def by_key(self) -> dict[str, SimResult]:
+        """The runs by the keys of :func:`~nanofb.report._regimes.decide_regimes`'s ``paper_runs``."""
+        return {"smooth": self.smooth, "sticky": self.sticky,
+                **{f"fb_{e}": self.nominal[e] for e in ESTIMATORS}, "unc_paper": self.uncertain["paper"]}
+
+    def slip(self, d: _PaperDesigns) -> dict[str, StickSlip | None]:
+        """The stick-slip criterion of every run, by the keys of the claims table."""
+        return {
+            "open_smooth": _slip(self.smooth, d.smooth),
+            "open_sticky": _slip(self.sticky, d.sticky),
+            **{f"fb_{k}": _slip(v, d.feedback) for k, v in self.nominal.items() if k != "open-loop"},
+            **{f"unc_{k}": _slip(v, d.uncertain) for k, v in self.uncertain.items()},
+        }
+
+    def stationary(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Stationary statistics per controller (nominal, uncertain), where enough paths survived."""
+        nominal = {k: v.stationary() for k, v in self.nominal.items() if v.n_ok >= MIN_STATIONARY_PATHS}
+        uncertain = {k: v.stationary() for k, v in self.uncertain.items() if v.n_ok >= MIN_STATIONARY_PATHS}
+        return nominal, uncertain
+
+
+def _paper_noise_runs(runner: Runner, d: _PaperDesigns) -> _PaperNoiseRuns:
+    smooth = runner.run(d.smooth, "open-loop")
+    sticky = runner.run(d.sticky, "open-loop")
+    nominal = {"open-loop": sticky}
+    uncertain = {"open-loop": runner.run(d.uncertain, "open-loop")}
     for est in ESTIMATORS:
-        nominal[est] = runner.run(fb, est)
-        uncertain[est] = runner.run(unc, est)
-    paper_runs = {"smooth": open_runs["F_f2 = 0.25 nN"], "sticky": open_runs["F_f2 = 15 nN"],
-                  **{f"fb_{e}": nominal[e] for e in ESTIMATORS}, "unc_paper": uncertain["paper"]}
-    designs = {"smooth": smooth, "sticky": sticky, "feedback": fb, "uncertain": unc}
-    regime_rows, regime_numbers = decide_regimes(runner, designs, paper_runs)
+        nominal[est] = runner.run(d.feedback, est)
+        uncertain[est] = runner.run(d.uncertain, est)
+    return _PaperNoiseRuns(smooth=smooth, sticky=sticky, nominal=nominal, uncertain=uncertain)
 
-    figures = _regime_figures(regime_numbers, out, v_star)
-    analysis_md, analysis_extra = analysis_section(fb, unc, out, figures)
-    weak_md, weak_extra = weak_noise_section(weak, runner)
-    sampled_md, sampled_extra = sampled_data_section(fb, runner)
+
+def _run_sections(
+    d: _PaperDesigns,
+    runner: Runner,
+    regime_numbers: dict[str, Any],
+    out: Path,
+    figures: dict[str, Path],
+    *,
+    quick: bool,
+    design_file: Path | None,
+) -> dict[str, tuple[str, dict[str, Any]]]:
+    """Markdown and numbers of the sections that run or analyse on their own, by their ``extra`` key."""
+    fb = d.feedback
+    sections = {
+        "analysis": analysis_section(fb, d.uncertain, out, figures),
+        "weak_noise": weak_noise_section(d.weak, runner),
+        "sampled_data": sampled_data_section(fb, runner),
+    }
     extra_points = {  # the regime runs as points of the noise table
-        name: {d.plant.D_xi: regime_point(regime_numbers[r]["slip"][key], regime_numbers[r]["n_paths"],
+        name: {x.plant.D_xi: regime_point(regime_numbers[r]["slip"][key], regime_numbers[r]["n_paths"],
                                           f"{r} run")
-               for r, d in (("weak noise", regime_design(src, "weak noise")), ("paper noise", src))}
-        for name, key, src in (("smooth", "smooth", smooth), ("sticky", "sticky", sticky),
+               for r, x in (("weak noise", regime_design(src, "weak noise")), ("paper noise", src))}
+        for name, key, src in (("smooth", "smooth", d.smooth), ("sticky", "sticky", d.sticky),
                                ("paper", "fb_paper", fb))
     }
-    noise_md, noise_extra = noise_section(designs, extra_points, NOISE_PLAN_QUICK if quick else NOISE_PLAN,
-                                          seed=settings.seed, store=out / "noise-sweep",
-                                          paper_D_xi=fb.plant.D_xi)
-    est_runs = {r: (regime_design(fb, r), regime_numbers[r]["runs"]["fb_paper"]) for r in REGIMES}
-    shown = {d.name for d, _ in est_runs.values()}  # `weak-noise` is the weak regime's feedback design
-    est_runs.update({d.name: (d, runner.run(d, "paper", **weak_run_size(d, "paper", runner)))
-                     for d in weak if d.name not in shown})
-    est_md, est_extra = estimator_section(fb, est_runs, out, figures)
-    works_md, works_extra = works_section(None if design_file is None else Path(design_file), runner, out,
-                                          figures)
-
-    slip = {
-        "open_smooth": _slip(open_runs["F_f2 = 0.25 nN"], smooth),
-        "open_sticky": _slip(open_runs["F_f2 = 15 nN"], sticky),
-        **{f"fb_{k}": _slip(v, fb) for k, v in nominal.items() if k != "open-loop"},
-        **{f"unc_{k}": _slip(v, unc) for k, v in uncertain.items()},
-    }
-    stats = {k: v.stationary() for k, v in nominal.items() if v.n_ok >= MIN_STATIONARY_PATHS}
-    stats_unc = {k: v.stationary() for k, v in uncertain.items() if v.n_ok >= MIN_STATIONARY_PATHS}
-    rows = _rows(fb, unc, checks, slip, stats, stats_unc, settings)
-    conclusions = make_conclusions(rows=rows, regimes=regime_rows, regime_numbers=regime_numbers,
-                                   checks=checks, weak=weak_extra, sampled=sampled_extra, noise=noise_extra,
-                                   estimator=est_extra, works=works_extra)
-    regime_summary = {r: {k: v for k, v in n.items() if k != "runs"} for r, n in regime_numbers.items()}
-    result = Reproduction(
-        out=out,
-        rows=rows,
-        figures=figures,
-        checks=checks,
-        runs=runner.log,
-        conclusions=conclusions,
-        wall_time_s=time.perf_counter() - t_start,
-        quick=quick,
-        extra={
-            "stick_slip": slip,
-            "stationary": stats,
-            "stationary_uncertain": stats_unc,
-            "analysis": analysis_extra,
-            "weak_noise": weak_extra,
-            "sampled_data": sampled_extra,
-            "regimes": regime_rows,
-            "regime_numbers": regime_summary,
-            "noise": noise_extra,
-            "estimator": est_extra,
-            "works": works_extra,
-        },
-    )
-    write_report(result, settings, {"regimes": regimes_markdown(regime_rows, regime_numbers),
-                                    "noise": noise_md, "estimator": est_md, "works": works_md,
-                                    "analysis": analysis_md, "weak": weak_md, "sampled": sampled_md})
-    return result
+    sections["noise"] = noise_section(d.by_kind(), extra_points, NOISE_PLAN_QUICK if quick else NOISE_PLAN,
+                                      seed=runner.settings.seed, store=out / "noise-sweep",
+                                      paper_D_xi=fb.plant.D_xi)
+    est_runs = {r: (regime_design(fb, r), regime_numbers[r]["runs"]["fb_paper"]) for r in NOISE_REGIMES}
+    shown = {x.name for x, _ in est_runs.values()}  # `weak-noise` is the weak regime's feedback design
+    est_runs.update({x.name: (x, runner.run(x, "paper", **weak_run_size(x, "paper", runner)))
+                     for x in d.weak if x.name not in shown})
+    sections["estimator"] = estimator_section(fb, est_runs, out, figures)
+    sections["works"] = works_section(design_file, runner, out, figures)
+    return sections
 
 
 def _regime_figures(numbers: dict[str, Any], out: Path, v_star: float) -> dict[str, Path]:
@@ -260,127 +276,3 @@ def _regime_figures(numbers: dict[str, Any], out: Path, v_star: float) -> dict[s
 def _slip(res: SimResult, design: Design) -> StickSlip | None:
     """Stick-slip criterion, or None when every path of the ensemble was stopped."""
     return stick_slip(res, design) if res.n_ok >= 1 else None
-
-
-def _index(st: StickSlip | None) -> str:
-    if st is None:
-        return "all paths stopped"
-    if st.present is None:
-        return f"index {st.index:.3g}, noise-dominated (noise floor {st.noise_floor:.3g} v*)"
-    return f"index {st.index:.3g}"
-
-
-def _rows(fb, unc, checks, slip, stats, stats_unc, settings) -> list[Row]:
-    lin = linear_prediction(fb)
-    c_fb, c_unc = _cond_rows(checks[fb.name]), _cond_rows(checks[unc.name])
-    claims = {c.key: c for c in PAPER_CLAIMS}
-    quoted = {k: c.quoted for k, c in claims.items()}
-    rows: list[Row] = []
-
-    def add(key: str, computed: str, ok: bool | None, why: str) -> None:
-        cl = claims[key]
-        quoted = _g(cl.quoted, cl.unit) if cl.quoted is not None else cl.statement
-        verdict = "not checkable" if ok is None else ("reproduced" if ok else "differs")
-        rows.append(Row(cl, quoted, computed, verdict, why))
-
-    def add_verdict(key: str, computed: str, verdict: str, why: str) -> None:
-        cl = claims[key]
-        rows.append(Row(cl, cl.statement, computed, verdict, why))
-
-    sx, sv = lin["sigma_x_paper_nm"], lin["sigma_v_paper_nm_per_s"]
-    add(
-        "sigma_x_formula",
-        _g(sx, "nm"),
-        printed_match(sx, quoted["sigma_x_formula"]),
-        "V_x = D_xi v*/(2 F_f1 (k_c+k_x)) from the Lyapunov equation of the derived system",
-    )
-    add(
-        "sigma_v_formula",
-        _g(sv, "nm/s"),
-        printed_match(sv, quoted["sigma_v_formula"]),
-        f"V_v = D_xi v*/(2 F_f1 m) gives {sv:.4g} nm/s, {sv / quoted['sigma_v_formula']:.3g} x the quoted "
-        "value; "
-        "the quoted number does not follow from the paper's formula and parameters",
-    )
-    paper_run = stats.get("paper")
-    if paper_run is None:
-        add("sigma_x_sim", "no surviving paths", None, "the `paper` estimator ensemble diverged")
-        add("sigma_v_sim", "no surviving paths", None, "the `paper` estimator ensemble diverged")
-    else:
-        s, se = paper_run["sigma_x_nm"], paper_run["sigma_x_se_nm"]
-        add(
-            "sigma_x_sim",
-            f"{s:.3g} +- {se:.2g} nm ({paper_run['n_paths']} paths, `paper` estimator)",
-            abs(s - quoted["sigma_x_sim"]) <= max(3 * se, 0.005),
-            f"stationary window {paper_run['window_s'][0]:g}-{paper_run['window_s'][1]:g} s; "
-            "tolerance max(3 SE, half the printed digit)",
-        )
-        add(
-            "sigma_v_sim",
-            f"{paper_run['sigma_v_nm_per_s']:.3g} nm/s (instantaneous v)",
-            abs(paper_run["sigma_v_nm_per_s"] - quoted["sigma_v_sim"]) <= 0.005,
-            "the velocity relaxes in m v*/F_f1 = 1.5e-10 s, so its stationary spread is set by "
-            "D_xi/(2 F_f1 m); a value of 0.26 nm/s would need D_xi 3e9 times smaller",
-        )
-    k = c_fb["kI_nominal"]
-    add(
-        "kI_nominal", f"k_I = 1 N/(m*s) < {k.rhs:.3g} N/(m*s)", k.passed, "Routh-Hurwitz of the derived cubic"
-    )
-    wp, wv = c_fb["weak_noise_position"], c_fb["weak_noise_velocity"]
-    add(
-        "weak_noise",
-        f"position ratio {wp.ratio:.3g} ({'pass' if wp.passed else 'FAIL'}), "
-        f"velocity ratio {wv.ratio:.3g} ({'pass' if wv.passed else 'FAIL'})",
-        wp.passed and wv.passed,
-        "D_xi << 2 F_f1 m v* = 3e-10 nN**2*s is violated by the paper's D_xi = 0.01 nN**2*s",
-    )
-    f = c_fb["filtering"]
-    add("filtering", f"gamma_ft T = {f.ratio:.3g}", f.passed, "margin 10 for '<<'")
-    dx = c_unc["uncertainty_delta_x"]
-    add(
-        "delta_x",
-        f"Delta_x = {dx.lhs:.3g} N/m vs k_c + k_x = {dx.rhs:.3g} N/m",
-        dx.passed,
-        "the lattice-constant term 2 pi F_f2 |Da|/a^2 = 15.1 N/m alone exceeds k_c + k_x",
-    )
-    kr = c_unc["kI_robust"]
-    add(
-        "kI_robust",
-        f"bound = {kr.rhs:.3g} N/(m*s)",
-        kr.passed,
-        "the bound is negative because Delta_x > k_c + k_x",
-    )
-    # the trajectory claims: the verdict functions of the per-regime table, at the paper's noise
-    sm, st_ = slip["open_smooth"], slip["open_sticky"]
-    per_regime = "; every regime in [the regime table](#regimes)"
-    add_verdict("open_loop_smooth", f"stick-slip {_index(sm)}", slip_verdict(sm, expect_present=False),
-                f"criterion: max windowed velocity / v* > {STICK_SLIP_THRESHOLD:g} "
-                "(nanofb/validate/_metrics.py)"
-                + per_regime)
-    add_verdict("open_loop_stickslip", f"stick-slip {_index(st_)}", slip_verdict(st_, expect_present=True),
-                "same criterion" + per_regime)
-    fbp = slip["fb_paper"]
-    add_verdict("feedback_suppresses",
-                "; ".join(f"{e}: {_index(slip['fb_' + e])}" for e in ESTIMATORS) + "; open loop: "
-                                                                                   f"{_index(st_)}",
-                suppression_verdict(st_, fbp),
-                "the `paper` realization is the paper's causal controller; `analysis`/`ideal` are "
-                "idealizations; "
-                "stopped paths are flagged in the Runs table" + per_regime)
-    ur = stats_unc.get("paper")
-    a = unc.true_plant().a
-    err = None if ur is None else ur["mean_error_nm"]
-    add_verdict(
-        "robust_tracking",
-        "no surviving paths" if ur is None else
-        f"mean error {err:.3g} +- {ur['mean_error_se_nm']:.2g} nm, stick-slip {_index(slip['unc_paper'])}",
-        tracking_verdict(err, a, slip["unc_paper"]),
-        "reproduced if |E(x) - x*| < a/4 in the stationary window and no stick-slip" + per_regime,
-    )
-    add(
-        "charpoly",
-        "s^3 + w_v/m s^2 + w_x/m s + kappa k_I/m (derived)",
-        False,
-        "the paper's cubic misses the factor 1/m on w_v, w_x and k_I",
-    )
-    return rows

@@ -19,7 +19,7 @@ from .._presets import PRESETS
 from ..check import check_design
 from ..design import LimitReport, spec_limits
 from ..sim import design_controller
-from ..validate import Runner, stick_slip, validate_design
+from ..validate import Runner, ValidationResult, stick_slip, validate_design
 from . import _figures
 from ._markdown import check_md, md_table
 
@@ -72,6 +72,80 @@ def limits_md(design: Design) -> tuple[list[str], LimitReport]:
     return lines, rep
 
 
+def _trajectory_rows(
+    design: Design, paper: Design, columns: dict[str, dict[str, Any]]
+) -> tuple[list[list[str]], dict[str, Any]]:
+    """Stationary error, spread and stick-slip of each run of ``columns``: table rows and numbers."""
+    rows, numbers_runs = [], {}
+    for col, runs in columns.items():
+        for label, res in runs.items():
+            own = col.startswith("its")
+            d = design if label == "this design" else paper if own else PRESETS["paper-feedback"]
+            if res.n_ok < 3:
+                rows.append(
+                    [col, label, ("every path stopped: " if res.n_ok == 0 else f"{res.n_ok} paths: ")
+                     + ", ".join(f"{k} {v}" for k, v in sorted(res.status_counts().items())), "", ""]
+                )
+                numbers_runs[f"{col} / {label}"] = {"status": res.status_counts()}
+                continue
+            st = res.stationary()
+            sl = stick_slip(res, d)
+            numbers_runs[f"{col} / {label}"] = {
+                "mean_error_nm": st["mean_error_nm"],
+                "sigma_x_nm": st["sigma_x_nm"],
+                "stick_slip_index": sl.index,
+                "present": sl.present,
+                "status": res.status_counts(),
+            }
+            verdict = {True: "stick-slip", False: "no stick-slip", None: "undecidable"}[sl.present]
+            rows.append(
+                [
+                    col,
+                    label,
+                    f"{st['mean_error_nm']:.3g} +- {st['mean_error_se_nm']:.2g}",
+                    f"{st['sigma_x_nm']:.3g}",
+                    f"{sl.index:.3g} (floor {sl.noise_floor:.2g}): {verdict}",
+                ]
+            )
+    return rows, numbers_runs
+
+
+def _run_columns(
+    design: Design, paper: Design, ctrl: Any, runner: Runner
+) -> tuple[dict[str, dict[str, Any]], dict[str, Any], dict[str, Any]]:
+    """The design's and the paper's runs, on the design's plant and at the paper's noise, with their sizes."""
+    s = runner.settings
+    t_hot = min(s.t_end, PAPER_NOISE_T_END)
+    size = {"n_paths": min(DESIGN_RUN["n_paths"], s.n_paths), "t_end": min(DESIGN_RUN["t_end"], s.t_end)}
+    hot = {"n_paths": size["n_paths"], "t_end": min(size["t_end"], t_hot)}
+    columns: dict[str, dict[str, Any]] = {
+        f"its plant (D_xi = {design.plant.D_xi:.3g})": {
+            "this design": runner.run(design, ctrl, **size),
+            "paper's design": runner.run(paper, "paper"),
+        },
+        f"paper's noise (D_xi = {PRESETS['paper-feedback'].plant.D_xi:g})": {
+            "this design": runner.run(_at_paper_noise(design), ctrl, **hot),
+            "paper's design": runner.run(PRESETS["paper-feedback"], "paper"),  # the report's own run
+        },
+    }
+    return columns, size, hot
+
+
+def _validate_rows(val: ValidationResult) -> list[list[str]]:
+    """The conditions of a :func:`~nanofb.validate.validate_design` result as table rows."""
+    return [
+        [
+            f"`{x.name}`",
+            f"{x.lhs:.3g}",
+            f"{x.rhs:.3g}",
+            x.unit,
+            "pass" if x.passed else "**FAIL**",
+            x.description,
+        ]
+        for x in val.check.conditions
+    ]
+
+
 def works_section(
     path: Path | None, runner: Runner, out: Path, figures: dict[str, Path]
 ) -> tuple[str, dict[str, Any]]:
@@ -120,50 +194,8 @@ def works_section(
     )
     ctrl = design_controller(**c.choice())  # the design's estimator with its options
     paper = _paper_controller_on(design)
-    t_hot = min(s.t_end, PAPER_NOISE_T_END)
-    size = {"n_paths": min(DESIGN_RUN["n_paths"], s.n_paths), "t_end": min(DESIGN_RUN["t_end"], s.t_end)}
-    hot = {"n_paths": size["n_paths"], "t_end": min(size["t_end"], t_hot)}
-    columns: dict[str, dict[str, Any]] = {
-        f"its plant (D_xi = {design.plant.D_xi:.3g})": {
-            "this design": runner.run(design, ctrl, **size),
-            "paper's design": runner.run(paper, "paper"),
-        },
-        f"paper's noise (D_xi = {PRESETS['paper-feedback'].plant.D_xi:g})": {
-            "this design": runner.run(_at_paper_noise(design), ctrl, **hot),
-            "paper's design": runner.run(PRESETS["paper-feedback"], "paper"),  # the report's own run
-        },
-    }
-    rows, numbers_runs = [], {}
-    for col, runs in columns.items():
-        for label, res in runs.items():
-            own = col.startswith("its")
-            d = design if label == "this design" else paper if own else PRESETS["paper-feedback"]
-            if res.n_ok < 3:
-                rows.append(
-                    [col, label, ("every path stopped: " if res.n_ok == 0 else f"{res.n_ok} paths: ")
-                     + ", ".join(f"{k} {v}" for k, v in sorted(res.status_counts().items())), "", ""]
-                )
-                numbers_runs[f"{col} / {label}"] = {"status": res.status_counts()}
-                continue
-            st = res.stationary()
-            sl = stick_slip(res, d)
-            numbers_runs[f"{col} / {label}"] = {
-                "mean_error_nm": st["mean_error_nm"],
-                "sigma_x_nm": st["sigma_x_nm"],
-                "stick_slip_index": sl.index,
-                "present": sl.present,
-                "status": res.status_counts(),
-            }
-            verdict = {True: "stick-slip", False: "no stick-slip", None: "undecidable"}[sl.present]
-            rows.append(
-                [
-                    col,
-                    label,
-                    f"{st['mean_error_nm']:.3g} +- {st['mean_error_se_nm']:.2g}",
-                    f"{st['sigma_x_nm']:.3g}",
-                    f"{sl.index:.3g} (floor {sl.noise_floor:.2g}): {verdict}",
-                ]
-            )
+    columns, size, hot = _run_columns(design, paper, ctrl, runner)
+    rows, numbers_runs = _trajectory_rows(design, paper, columns)
     hot_col = list(columns)[1]
     fig = _figures.regime_figure(
         columns,
@@ -173,17 +205,6 @@ def works_section(
         smooth={hot_col: design.plant.a / design.motion.v_star},
     )
     figures["works"] = _figures.save(fig, out / "works.png")
-    val_rows = [
-        [
-            f"`{x.name}`",
-            f"{x.lhs:.3g}",
-            f"{x.rhs:.3g}",
-            x.unit,
-            "pass" if x.passed else "**FAIL**",
-            x.description,
-        ]
-        for x in val.check.conditions
-    ]
     md = head + [
         f"Design `{design.name}` from `{path}`: k_x = {c.k_x:g} N/m, k_I = {c.k_I:g} N/(m s), "
         f"T = {c.T:g} s, gamma_ft = {c.gamma_ft:g} 1/s, Ts = {c.sample_period:g} s, estimator `{est}`; "
@@ -197,7 +218,7 @@ def works_section(
         "duration, no corners): "
         f"{'**all pass**' if val.all_passed else '**not all pass**'}.",
         "",
-        md_table(["condition", "lhs", "rhs", "unit", "result", "what"], val_rows),
+        md_table(["condition", "lhs", "rhs", "unit", "result", "what"], _validate_rows(val)),
         "",
         f"Trajectories of the design ({size['n_paths']} paths x {size['t_end']:g} s on its plant, "
         f"{hot['t_end']:g} s with the paper's D_xi and its own D_eta) beside the paper's design: the paper's "
