@@ -38,7 +38,7 @@ def main() -> None:
 
     from nanofb import PRESETS
     from nanofb.analysis._floquet import floquet_spectral_radius
-    from nanofb.analysis._region import _nominal
+    from nanofb.analysis._stability_region import _nominal
     from nanofb.analysis._statespace import graded_scales, scale_matrix
     from nanofb.symbolic import error_system
 

@@ -18,7 +18,7 @@ import xarray as xr
 from nanofb import PRESETS, DesignError, Uncertainty
 from nanofb.cli import main
 from nanofb.sim import CONTROLLERS, REASONS, simulate
-from nanofb.sim import _dask as sim_dask
+from nanofb.sim import dask_backend as sim_dask
 from nanofb.sweep import SweepAxis, SweepResult, parse_axis, sweep, with_value
 from nanofb.validate import stick_slip
 

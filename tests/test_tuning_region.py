@@ -9,7 +9,7 @@ import pytest
 from nanofb import PRESETS, Uncertainty
 from nanofb.analysis import stability_region
 from nanofb.tuning import RegionCache, RegionGrid, region_panel
-from nanofb.tuning._region import region_symbols
+from nanofb.tuning._region_panel import region_symbols
 from nanofb.tuning._view import RegionView
 
 GRID = RegionGrid(n=13)

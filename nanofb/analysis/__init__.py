@@ -36,10 +36,6 @@ from ._lattice_orbit import SlideForce as SlideForce
 from ._lattice_orbit import slide_force as slide_force
 from ._monte_carlo import MonteCarloRobust as MonteCarloRobust
 from ._monte_carlo import monte_carlo_robust as monte_carlo_robust
-from ._region import FloquetRegion as FloquetRegion
-from ._region import RegionResult as RegionResult
-from ._region import axis_values as axis_values
-from ._region import stability_region as stability_region
 from ._robust_margin import RobustMargin as RobustMargin
 from ._robust_margin import robust_margin as robust_margin
 from ._robust_margin import uncertainty_scale_margin as uncertainty_scale_margin
@@ -58,6 +54,10 @@ from ._sampled_maps import lattice_orbit as lattice_orbit  # noqa: E402
 from ._sampled_region import SAMPLED_AXES as SAMPLED_AXES  # noqa: E402
 from ._sampled_region import SampledRegionResult as SampledRegionResult  # noqa: E402
 from ._sampled_region import sampled_region as sampled_region  # noqa: E402
+from ._stability_region import FloquetRegion as FloquetRegion
+from ._stability_region import RegionResult as RegionResult
+from ._stability_region import axis_values as axis_values
+from ._stability_region import stability_region as stability_region
 from ._statespace import ErrorRealization as ErrorRealization
 from ._statespace import error_realization as error_realization
 from ._statespace import scaled_eigvals as scaled_eigvals

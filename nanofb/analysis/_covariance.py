@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._params import Design
-from ..check._html import result_html
+from ..html import result_html
 from ..plot import plot_covariance, plot_periodic
 from ..symbolic import error_system, lyapunov_covariance
 from ._expm import expm_batch

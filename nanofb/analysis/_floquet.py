@@ -39,7 +39,7 @@ import numpy as np
 
 from .._config import progress_bar
 from .._params import Design
-from ..check._html import result_html
+from ..html import result_html
 from ..plot import plot_multipliers
 from ..symbolic import error_system
 from ._expm import expm_batch

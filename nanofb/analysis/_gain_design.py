@@ -29,7 +29,8 @@ import numpy as np
 from .._config import progress_bar
 from .._inputs import parse_margin, parse_travel
 from .._params import Design, DesignError
-from ..check import CheckResult, Condition, check_design, margin_decades, result_html
+from ..check import CheckResult, Condition, check_design, margin_decades
+from ..html import result_html
 from ..plot import plot_gain_design
 from ._design_objectives import _VARIABLES, OBJECTIVES, Surrogate
 

@@ -12,7 +12,7 @@ pinned tip (stuck before a maximum of the lattice force) needs before it moves.
 
 With inertia a slip through a valley can carry the tip over the next maximum, and the
 tip then lands on the creep manifold *past* it: it never has to creep over a maximum
-and moves at ``v*`` with less force, ``F_slide <= F_creep``. :func:`lattice_orbit`
+and moves at ``v*`` with less force, ``F_slide <= F_creep``. :func:`constant_push_orbit`
 integrates one orbit from the creep manifold just past a maximum; :func:`slide_force`
 solves ``a/period(F) = v*`` for ``F_slide``. Where inertia is negligible the two forces
 agree (``tests/test_paper_loop.py`` checks the closed form against the orbit).
@@ -32,7 +32,7 @@ from scipy.special import ive
 
 from .._params import Design
 
-__all__ = ["SlideForce", "slide_force", "creep_force", "lattice_orbit"]
+__all__ = ["SlideForce", "slide_force", "creep_force", "constant_push_orbit"]
 
 _TWO_PI = 2.0 * math.pi
 #: Bound on ``ln v`` inside the right-hand sides (``exp(-2 ln v)`` must not overflow in trial steps).
@@ -114,7 +114,7 @@ def _orbit_t(F, m, F0, F1, v1, A, a, t_max):
     return t2 - t1, math.exp(float(sol.y[1][sol.t >= t1].max()))
 
 
-def lattice_orbit(F: float, *, m: float, F_f0: float, F_f1: float, v_1: float, F_f2: float, a: float,
+def constant_push_orbit(F: float, *, m: float, F_f0: float, F_f1: float, v_1: float, F_f2: float, a: float,
                   t_max: float = math.inf) -> tuple[float, float]:
     """Period [s] and peak velocity [nm/s] of the plant's orbit under the constant push ``F`` [nN].
 
@@ -163,7 +163,7 @@ def _slide(m, F0, F1, v1, A, a, vs) -> SlideForce:
         return SlideForce(F_creep, F_creep, a / vs, vs, True)
 
     def orbit(F):
-        return lattice_orbit(F, m=m, F_f0=F0, F_f1=F1, v_1=v1, F_f2=A, a=a, t_max=200.0 * a / vs)
+        return constant_push_orbit(F, m=m, F_f0=F0, F_f1=F1, v_1=v1, F_f2=A, a=a, t_max=200.0 * a / vs)
 
     def h(F):
         tau = orbit(F)[0]

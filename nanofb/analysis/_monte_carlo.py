@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from .._params import Design
-from ..check._html import result_html
+from ..html import result_html
 from ..symbolic import box_half_widths, error_system, resolve_phase
 from ._statespace import scaled_eigvals
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._params import Design
-from ..check._html import result_html
+from ..html import result_html
 from ..symbolic import (
     box_half_widths,
     box_validity_limit,

@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .._params import Design
-from ..check._html import result_html
+from ..html import result_html
 from ..plot import PlotHandle
 
 if TYPE_CHECKING:

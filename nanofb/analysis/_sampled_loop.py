@@ -36,9 +36,9 @@ from typing import Any
 import numpy as np
 
 from .._params import Design, DesignError
-from ..check._html import result_html
 from ..estimators import EstimatorChoice, FeedbackLaw, estimator_choice, sample_tip
-from ..plot._sampled_loop import plot_sampled_loop
+from ..html import result_html
+from ..plot import plot_sampled_loop
 from ._sampled_maps import (
     LoopMaps,
     closed_loop_maps,

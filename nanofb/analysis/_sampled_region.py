@@ -18,11 +18,11 @@ from typing import Any
 import numpy as np
 
 from .._params import Design
-from ..check._html import result_html
 from ..estimators import EstimatorChoice, FeedbackLaw, estimator_choice
-from ..plot._sampled_loop import plot_sampled_region
+from ..html import result_html
+from ..plot import plot_sampled_region
 from ._curves import Curve, bisect_curves
-from ._region import _is_log
+from ._stability_region import _is_log
 from ._sampled_maps import continuous_max_real, frozen_maps, spectral_radius
 
 __all__ = ["SAMPLED_AXES", "SampledRegionResult", "sampled_region", "sampled_radius"]

@@ -5,6 +5,8 @@ package holds the table of conditions, their pass rule and the result objects.
 See ``docs/conditions.md`` for the derivation of each condition.
 """
 
+from ..html import check_table_html as check_table_html  # its old home: kept for callers
+from ..html import result_html as result_html
 from ._check import DEFAULT_DURATION as DEFAULT_DURATION
 from ._check import WINDOW_CONDITIONS as WINDOW_CONDITIONS
 from ._check import assert_design_ok as assert_design_ok
@@ -12,8 +14,6 @@ from ._check import check_design as check_design
 from ._check import default_travel as default_travel
 from ._conditions import CONDITIONS as CONDITIONS
 from ._conditions import condition_names as condition_names
-from ._html import check_table_html as check_table_html
-from ._html import result_html as result_html
 from ._result import CheckResult as CheckResult
 from ._result import Condition as Condition
 from ._rule import RELATIONS as RELATIONS

@@ -3,20 +3,18 @@
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:
-    from ._result import CheckResult
+from ..html import ConditionTable
 
 __all__ = ["junit_xml"]
 
 
-def junit_xml(result: CheckResult, *, command: str = "check") -> str:
+def junit_xml(result: ConditionTable, *, command: str = "check") -> str:
     """Render ``result`` as a JUnit XML document (a single ``<testsuite>``).
 
     Parameters
     ----------
-    result : CheckResult
+    result : CheckResult or ConditionTable
     command : str, optional
         The command that produced it (``"check"`` or ``"validate"``): the suite is named
         ``nanofb <command> <design>``. The ``classname`` is ``nanofb.<command>.<design>`` with the
@@ -27,7 +25,7 @@ def junit_xml(result: CheckResult, *, command: str = "check") -> str:
     str
         XML text; failed conditions carry a ``<failure>`` with both sides and the ratio.
     """
-    failures = len(result.failed)
+    failures = sum(not c.passed for c in result.conditions)
     suite = ET.Element(
         "testsuite",
         name=f"nanofb {command} {result.design}",

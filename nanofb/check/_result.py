@@ -10,8 +10,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._params import to_display
+from ..html import check_table_html
 from ..plot import PlotHandle
-from ._html import check_table_html
 from ._junit import junit_xml
 from ._rule import RELATIONS
 from ._sources import cite

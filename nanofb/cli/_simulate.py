@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     dask_kw = {}
     if args.scheduler is not None:
         try:
-            from ..sim._dask import parse_scheduler  # Dask is optional: only with --scheduler
+            from ..sim.dask_backend import parse_scheduler  # Dask is optional: only with --scheduler
         except ImportError as exc:
             raise UsageError(f"--scheduler: {exc}") from None
         try:

@@ -88,8 +88,7 @@ def _save_figure(fig, path: str) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``nanofb sweep``; returns the exit status."""
     # the sweep layer loads numba (via sim): kept out of `nanofb --help`
-    from ..sweep import METRICS, parse_axis, sweep
-    from ..sweep._plot import plot_sweep
+    from ..sweep import METRICS, parse_axis, plot_sweep, sweep
 
     try:
         x = parse_axis(args.x, log=args.xlog or args.log, option="--x")
@@ -106,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
     scheduler = args.scheduler
     if scheduler is not None:
         try:
-            from ..sim._dask import parse_scheduler  # Dask is optional: only with --scheduler
+            from ..sim.dask_backend import parse_scheduler  # Dask is optional: only with --scheduler
         except ImportError as exc:
             raise UsageError(f"--scheduler: {exc}") from None
         try:

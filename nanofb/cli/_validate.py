@@ -29,7 +29,7 @@ def open_scheduler(spec: str | None) -> Iterator[Any]:
         yield None
         return
     try:
-        from ..sim._dask import connect, parse_scheduler  # Dask is optional: only with --scheduler
+        from ..sim.dask_backend import connect, parse_scheduler  # Dask is optional: only with --scheduler
     except ImportError as exc:
         raise UsageError(f"--scheduler: {exc}") from None
     try:

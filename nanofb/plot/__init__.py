@@ -5,7 +5,7 @@ from ._covariance import plot_periodic as plot_periodic
 from ._floquet import plot_multipliers as plot_multipliers
 from ._gain_design import plot_gain_design as plot_gain_design
 from ._handle import PlotHandle as PlotHandle
-from ._region import axis_label as axis_label
-from ._region import plot_region as plot_region
+from ._region_plot import axis_label as axis_label
+from ._region_plot import plot_region as plot_region
 from ._sampled_loop import plot_sampled_loop as plot_sampled_loop  # noqa: E402
 from ._sampled_loop import plot_sampled_region as plot_sampled_region  # noqa: E402

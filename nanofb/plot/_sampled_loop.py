@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from ._handle import PlotHandle
-from ._region import _edge
+from ._region_plot import _edge
 
 __all__ = ["plot_sampled_loop", "plot_sampled_region"]
 

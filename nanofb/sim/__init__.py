@@ -36,11 +36,7 @@ from ._kcontrol import law_control as law_control
 from ._kcontrol import law_params as law_params
 from ._kcontrol import law_rhs as law_rhs
 from ._kcontrol import law_start as law_start
-from ._langevin_ref import LANGEVIN_SCHEMES as LANGEVIN_SCHEMES
-from ._langevin_ref import Oscillator as Oscillator
-from ._langevin_ref import run_scheme as run_scheme
-from ._langevin_ref import scheme_law as scheme_law
-from ._langevin_ref import zoh_loop_law as zoh_loop_law
+from ._loop import nearest_roots as nearest_roots
 from ._preflight import RunCost as RunCost
 from ._preflight import check_cost as check_cost
 from ._registry import CONTROLLERS as CONTROLLERS
@@ -49,9 +45,11 @@ from ._registry import controller_factory as controller_factory
 from ._registry import design_controller as design_controller
 from ._registry import register_controller as register_controller
 from ._result import MIN_STATIONARY_PATHS as MIN_STATIONARY_PATHS
+from ._result import NETCDF_ENGINE as NETCDF_ENGINE
 from ._result import REASONS as REASONS
 from ._result import SimPlot as SimPlot
 from ._result import SimResult as SimResult
+from ._step_choice import default_dt as default_dt
 
 __all__ = [
     "simulate",
@@ -96,12 +94,10 @@ __all__ = [
     "KalmanEstimator",
     "register_controller",
     "loop_root_count",
+    "nearest_roots",
+    "default_dt",
+    "NETCDF_ENGINE",
     "friction_force",
     "smooth_tolerance",
-    "LANGEVIN_SCHEMES",
-    "Oscillator",
-    "scheme_law",
-    "zoh_loop_law",
-    "run_scheme",
 ]
 

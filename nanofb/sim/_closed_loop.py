@@ -32,7 +32,7 @@ from ._kcontrol import INIT_TYPE, STEP_TYPE, CompiledController
 from ._kernel import IP_FRIC, IP_MODEL, IP_NSUB, MODEL_OVERDAMPED, interval, measurement_noise, path_key
 from ._steps import FP_DT, FP_KC, FP_SIGETA, FP_VS, OK, fp_tuple, slaved_velocity
 
-__all__ = ["run_compiled", "drive_sampled", "drive_ramp", "init_paths", "load_drivers", "drivers_ready",
+__all__ = ["run_compiled", "drive_sampled", "drive_ramp", "init_paths", "load_drivers",
            "DRIVERS", "N_OUT", "OUT_NAMES"]
 
 OUT_NAMES = ("x", "v", "v_avg", "u", "xhat", "F_p")
@@ -157,11 +157,6 @@ def init_paths(init, x, state, params, u, xhat):
 
 
 _LOADED: list[bool] = []  # set once the drivers are compiled or loaded in this process
-
-
-def drivers_ready() -> bool:
-    """True when the drivers are loaded in this process (else :func:`load_drivers` compiles or loads them)."""
-    return bool(_LOADED)
 
 
 def load_drivers() -> None:

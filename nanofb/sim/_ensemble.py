@@ -204,7 +204,7 @@ def simulate(
         controller = design_controller(**design.controller.choice())
     if scheduler is not None:  # every other parameter of this call goes unchanged to each chunk
         options = {k: v for k, v in locals().items() if k not in ("design", "scheduler", "chunk_paths")}
-        from ._dask import simulate_distributed  # Dask is optional and heavy: only when asked for
+        from .dask_backend import simulate_distributed  # Dask is optional and heavy: only when asked for
 
         return simulate_distributed(design, scheduler=scheduler, chunk_paths=chunk_paths, **options)
     if chunk_paths is not None:

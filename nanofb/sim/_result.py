@@ -14,9 +14,10 @@ import xarray as xr
 
 from .._io import atomic_path
 from .._version import __version__
-from ..plot._handle import PlotHandle
+from ..plot import PlotHandle
 
-__all__ = ["SimResult", "SimPlot", "PANELS", "REASONS", "build_dataset", "MIN_STATIONARY_PATHS"]
+__all__ = ["SimResult", "SimPlot", "PANELS", "REASONS", "build_dataset", "MIN_STATIONARY_PATHS",
+           "NETCDF_ENGINE"]
 
 #: Surviving paths :meth:`SimResult.stationary` needs: the jackknife standard error of the
 #: variance leaves one path out and still needs two (with 2 paths every per-path share of the
@@ -46,7 +47,7 @@ _V_MEANING = {
 
 
 #: The one netCDF engine (netCDF4-python, a dependency).
-_ENGINE = "netcdf4"
+NETCDF_ENGINE = "netcdf4"
 
 
 def _attr(value: Any) -> Any:
@@ -292,12 +293,12 @@ class SimResult:
         (:func:`nanofb._io.atomic_path`): an interrupted write leaves an existing file intact.
         """
         with atomic_path(path) as tmp:
-            self.ds.to_netcdf(tmp, engine=_ENGINE)
+            self.ds.to_netcdf(tmp, engine=NETCDF_ENGINE)
 
     @classmethod
     def from_netcdf(cls, path) -> SimResult:
         """Read a result written by :meth:`to_netcdf`."""
-        with xr.open_dataset(path, engine=_ENGINE) as ds:
+        with xr.open_dataset(path, engine=NETCDF_ENGINE) as ds:
             return cls(ds.load())
 
     def plot(self, ax: Any = None, *, panels: tuple[str, ...] = ("x", "v_avg", "F_p"), n_show: int = 5,

@@ -86,15 +86,9 @@ def _lattice(x, fp):
 
 
 @njit(cache=True, error_model="numpy")
-def _lattice_k(x, fp):
-    """:func:`_lattice` on the kernel's tuple (``F_f2 2 pi/a`` and ``2 pi/a`` precomputed)."""
-    th = x * fp[FP_KA] + fp[FP_DPHI]
-    return fp[FP_F2] * math.sin(th), fp[FP_LK] * math.cos(th)
-
-
-@njit(cache=True, error_model="numpy")
 def _lattice_kc(x, fp):
-    """:func:`_lattice_k` and ``cos(2 pi x/a + Dphi)``, from one ``sincos`` (a long step reuses the cos)."""
+    """:func:`_lattice` on the kernel's tuple (``F_f2 2 pi/a`` and ``2 pi/a`` precomputed) and
+    ``cos(2 pi x/a + Dphi)``, from one ``sincos`` (a long step reuses the cos)."""
     th = x * fp[FP_KA] + fp[FP_DPHI]
     c = math.cos(th)
     return fp[FP_F2] * math.sin(th), fp[FP_LK] * c, c
@@ -102,7 +96,7 @@ def _lattice_kc(x, fp):
 
 @njit(cache=True, error_model="numpy")
 def _lattice_force(x, fp):
-    """The lattice force of :func:`_lattice_k` alone (no slope: one ``sin``; the kernel's tuple)."""
+    """The lattice force of :func:`_lattice_kc` alone (no slope: one ``sin``; the kernel's tuple)."""
     return fp[FP_F2] * math.sin(x * fp[FP_KA] + fp[FP_DPHI])
 
 

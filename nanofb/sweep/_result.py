@@ -13,18 +13,17 @@ import xarray as xr
 from .._design_file import loads_design
 from .._io import atomic_path
 from .._params import Design
-from ..sim import REASONS
-from ..sim._result import _ENGINE
+from ..sim import NETCDF_ENGINE, REASONS
 from ._axes import SweepAxis
 from ._cells import METRICS, STICK_SLIP_FLAGS
 from ._plot import plot_sweep
 
-__all__ = ["SweepResult", "build_dataset"]
+__all__ = ["SweepResult", "sweep_dataset"]
 
 _STATUSES = tuple(REASONS.values())
 
 
-def build_dataset(axes: tuple[SweepAxis, ...], records: dict[int, dict[str, Any]],
+def sweep_dataset(axes: tuple[SweepAxis, ...], records: dict[int, dict[str, Any]],
                   attrs: dict[str, Any]) -> xr.Dataset:
     """Assemble the records (cell ``i = iy * nx + ix``) into a Dataset over ``(y, x)`` (or ``(x,)``)."""
     dims = tuple(a.key for a in reversed(axes))
@@ -115,13 +114,13 @@ class SweepResult:
     def to_netcdf(self, path: str | os.PathLike[str]) -> Path:
         """Write the Dataset to netCDF: a temporary file in the same folder, renamed into place."""
         with atomic_path(path) as tmp:
-            self.ds.to_netcdf(tmp, engine=_ENGINE)
+            self.ds.to_netcdf(tmp, engine=NETCDF_ENGINE)
         return Path(path)
 
     @classmethod
     def from_netcdf(cls, path: str | os.PathLike[str]) -> SweepResult:
         """Read a result written by :meth:`to_netcdf`."""
-        with xr.open_dataset(path, engine=_ENGINE) as ds:
+        with xr.open_dataset(path, engine=NETCDF_ENGINE) as ds:
             return cls(ds.load())
 
     def plot(self, metric: str = "sigma_x", *, ax: Any = None, boundary: bool = True) -> Any:

@@ -17,12 +17,20 @@ from .._config import open_progress_bar
 from .._design_file import design_to_toml
 from .._params import Design, DesignError
 from .._version import __version__
-from ..sim import CONTROLLERS, FRICTION_LAWS, MODELS, SCHEMES, CompiledController, ControllerEntry, simulate
-from ..sim._ensemble import default_dt
+from ..sim import (
+    CONTROLLERS,
+    FRICTION_LAWS,
+    MODELS,
+    SCHEMES,
+    CompiledController,
+    ControllerEntry,
+    default_dt,
+    simulate,
+)
 from ..validate import STICK_SLIP_THRESHOLD
 from ._axes import SweepAxis, parse_axis, with_value
 from ._cells import failed_record, run_cell
-from ._result import SweepResult, build_dataset
+from ._result import SweepResult, sweep_dataset
 from ._store import CellStore, fingerprint
 
 __all__ = ["sweep", "plan_cost"]
@@ -168,7 +176,7 @@ def sweep(
         if not 0 <= window[0] < window[1] <= t_end:
             raise DesignError("window", f"need 0 <= T0 < T1 <= t_end = {t_end:g} s, got {window}")
     if scheduler is not None:
-        from ..sim._dask import parse_scheduler  # Dask is optional: only with a scheduler
+        from ..sim.dask_backend import parse_scheduler  # Dask is optional: only with a scheduler
 
         parse_scheduler(scheduler)
     echo = _stderr if verbose else None
@@ -202,7 +210,7 @@ def sweep(
     with contextlib.ExitStack() as stack:
         client = None
         if scheduler is not None and todo:  # connect (exit 2 when unreachable) before any work
-            from ..sim._dask import connect  # Dask is optional: only with a scheduler
+            from ..sim.dask_backend import connect  # Dask is optional: only with a scheduler
 
             client = stack.enter_context(connect(scheduler, echo=echo))
         for i in bad:  # cells whose design is invalid: recorded, never run
@@ -244,7 +252,7 @@ def sweep(
              "seeding": "every cell uses the same seed (common random numbers)",
              "units_system": "nm, nN, s, kg (1 nN = 1 kg nm/s^2); swept keys in the units of their 'units'",
              "cost": json.dumps(plan_cost(cells, int(n_paths), float(t_end), options))}
-    ds = build_dataset(axes, records, attrs)
+    ds = sweep_dataset(axes, records, attrs)
     return SweepResult(ds, cells_run=len(todo), cells_reused=reused, wall_time_s=wall)
 
 

@@ -21,10 +21,10 @@ from ._html import check_table_html as check_table_html
 from ._html import error_html as error_html
 from ._poles import PoleMap as PoleMap
 from ._poles import pole_map as pole_map
-from ._region import RegionCache as RegionCache
-from ._region import RegionGrid as RegionGrid
-from ._region import RegionPanel as RegionPanel
-from ._region import region_panel as region_panel
+from ._region_panel import RegionCache as RegionCache
+from ._region_panel import RegionGrid as RegionGrid
+from ._region_panel import RegionPanel as RegionPanel
+from ._region_panel import region_panel as region_panel
 from ._save import SavedDesign as SavedDesign
 from ._save import save_design as save_design
 from ._sim import ShortSim as ShortSim

@@ -26,7 +26,7 @@ from ._design_panel import DesignPanel
 from ._figure import new_figure, render_png, tuning_figure
 from ._html import check_table_html, error_html
 from ._poles import pole_map
-from ._region import RegionCache, RegionGrid
+from ._region_panel import RegionCache, RegionGrid
 from ._save import save_design
 from ._sim import noisy_ensemble, short_sim
 from ._state import SLIDERS, slider_bounds, tuning_state, uncertainty_values

@@ -17,7 +17,7 @@ import numpy as np
 
 from .._params import Design
 from ..analysis import scaled_eigvals
-from ..check._html import result_html
+from ..html import result_html
 from ..plot import PlotHandle
 from ..symbolic import error_system
 

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._params import Design, DesignError
-from ..check._html import result_html
+from ..html import result_html
 from ..plot import PlotHandle
 from ..sim import simulate
 

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 from .._params import Design
 from ._figure import canvas_png, new_figure
 from ._poles import PoleMap
-from ._region import RegionCache, RegionGrid, region_key
+from ._region_panel import RegionCache, RegionGrid, region_key
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

@@ -48,10 +48,9 @@ from scipy.optimize import brentq
 
 from .._params import Design
 from ..analysis import slide_force
-from ..check._html import result_html
+from ..html import result_html
 from ..plot import PlotHandle
-from ..sim import Measurement, PaperEstimator, PaperLaw, SampledController, loop_root_count
-from ..sim._loop import nearest_roots
+from ..sim import Measurement, PaperEstimator, PaperLaw, SampledController, loop_root_count, nearest_roots
 
 __all__ = [
     "PaperLoopPrediction",

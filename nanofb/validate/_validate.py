@@ -34,7 +34,8 @@ from .._inputs import InputError
 from .._params import Design, DesignError, Uncertainty
 from .._ranges import check_ranges
 from ..analysis import sampled_cost_note, settled_loop_map
-from ..check import CheckResult, Condition, check_design, check_table_html
+from ..check import CheckResult, Condition, check_design
+from ..html import check_table_html
 from ..sim import MIN_STATIONARY_PATHS, design_controller
 from ._metrics import stick_slip, stick_slip_window
 from ._runs import Runner, RunSettings

@@ -10,7 +10,7 @@ import numpy as np
 from .._inputs import GAIN_AXES
 from .._params import Design
 from .._ranges import check_ranges
-from ..check._html import result_html
+from ..html import result_html
 from ..plot import plot_region
 from ..symbolic import (
     PHASE_MODELS,

@@ -1,7 +1,9 @@
 """HTML for notebooks: the ``nanofb check`` table with pass/fail colouring, and result summaries.
 
 ``CheckResult._repr_html_`` and the tuner use :func:`check_table_html`; the other result classes
-use :func:`result_html` (a table of their fields) as their ``_repr_html_``.
+use :func:`result_html` (a table of their fields) as their ``_repr_html_``. A low layer (numpy and
+the standard library only), so that every package's results can import it: the check table takes
+any object with the fields of a :class:`~nanofb.check.CheckResult` (:class:`ConditionTable`).
 """
 
 from __future__ import annotations
@@ -9,18 +11,44 @@ from __future__ import annotations
 import dataclasses
 import html
 import math
-from typing import TYPE_CHECKING, Any
+from collections.abc import Sequence
+from typing import Any, Protocol
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from ._result import CheckResult
-
-__all__ = ["PASS_COLOR", "FAIL_COLOR", "check_table_html", "error_html", "result_html"]
+__all__ = ["PASS_COLOR", "FAIL_COLOR", "ConditionRow", "ConditionTable", "check_table_html", "error_html",
+           "result_html"]
 
 #: Row background of a condition that holds / fails.
 PASS_COLOR = "#e6f4ea"
 FAIL_COLOR = "#fce8e6"
+
+
+class ConditionRow(Protocol):
+    """What the check table reads of a condition (:class:`nanofb.check.Condition` has it)."""
+
+    name: str
+    relation: str
+    passed: bool
+    ratio: float
+    gain_dependent: bool
+    citation: str
+    description: str
+
+    @property
+    def shown(self) -> tuple[float, float, str]:
+        """Left side, right side and unit in the design file's units."""
+
+
+class ConditionTable(Protocol):
+    """What the check table reads of a result (:class:`nanofb.check.CheckResult` has it)."""
+
+    design: str
+    margin: float
+
+    @property
+    def conditions(self) -> Sequence[ConditionRow]:
+        """The conditions, in the table's order."""
 
 
 def _num(x: float) -> str:
@@ -31,7 +59,7 @@ def _num(x: float) -> str:
     return f"{x:.3g}"
 
 
-def check_table_html(result: CheckResult, *, title: str | None = None) -> str:
+def check_table_html(result: ConditionTable, *, title: str | None = None) -> str:
     """Render a :class:`~nanofb.check.CheckResult` as an HTML table.
 
     One row per condition, in the order of ``result.conditions``: name, left
@@ -44,7 +72,7 @@ def check_table_html(result: CheckResult, *, title: str | None = None) -> str:
 
     Parameters
     ----------
-    result : CheckResult
+    result : CheckResult or ConditionTable
     title : str, optional
         Caption (default: the design name and the pass count).
 

@@ -1,7 +1,9 @@
 """Ensembles on Dask: the paths split into chunks that run as ``distributed`` tasks.
 
 Imported only when a scheduler is asked for (``simulate(..., scheduler=...)``, ``nanofb simulate
---scheduler``, ``nanofb sweep --scheduler``); Dask is the optional extra ``nanofb[dask]``.
+--scheduler``, ``nanofb sweep --scheduler``); Dask is the optional extra ``nanofb[dask]``. A public
+module of :mod:`nanofb.sim` (not re-exported, since importing it imports ``distributed``), so that
+:mod:`nanofb.sweep` and :mod:`nanofb.cli` import it by name, inside the functions that need it.
 
 Each task calls the plain in-process :func:`~nanofb.sim.simulate` with ``first_path``: the
 counter-based random numbers are keyed by the global path index, so the merged ensemble is bit
