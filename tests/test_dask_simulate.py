@@ -114,7 +114,8 @@ def test_without_a_scheduler_the_dask_scheduler_is_not_imported():
             "from nanofb.sweep import sweep; "
             "simulate(PRESETS['weak-noise'], t_end=0.01, n_paths=3, progress=False); "
             "sweep(PRESETS['weak-noise'], x='controller.k_x:1:2:2', n_paths=3, t_end=0.01, progress=False); "
-            "print(sorted(m for m in sys.modules if m.startswith(('distributed', 'nanofb.sim.dask_backend'))))")
+            "print(sorted(m for m in sys.modules "
+            "if m.startswith(('distributed', 'nanofb.sim.dask_backend'))))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
                          check=True)
     assert out.stdout.strip() == "[]"

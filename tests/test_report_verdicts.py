@@ -2,7 +2,7 @@
 
 Per-regime trajectory verdicts (``nanofb.report._regimes``), the noise bracket of the paper's figure
 (``_noise_section``), the estimator's agreement rule (``_estimator_section``) and the numbered
-conclusions (``_markdown``).
+conclusions and the streamed writer of ``report.md`` (``_markdown``).
 """
 
 import math
@@ -11,7 +11,7 @@ import pytest
 
 from nanofb import PRESETS
 from nanofb.report._estimator_section import explained
-from nanofb.report._markdown import conclusion_lines
+from nanofb.report._markdown import conclusion_lines, write_report
 from nanofb.report._noise_section import NOISE_PLAN, NOISE_PLAN_QUICK, effective_noise, figure_verdicts
 from nanofb.report._regimes import (
     NOISE_REGIMES,
@@ -124,3 +124,23 @@ def test_conclusions_are_numbered_links_and_at_most_ten():
     assert lines == ["1. First. [(section)](#regimes)", "2. Second. [(section)](#noise)"]
     with pytest.raises(ValueError, match="at most ten"):
         conclusion_lines([("x", "y")] * 11)
+
+
+def test_the_report_is_its_sections_a_blank_line_apart(tmp_path):
+    path = tmp_path / "report.md"
+    sections = iter(["# Title\n\nintro", "## A\n\n| x |", "## Runs\n"])  # consumed one at a time
+    assert write_report(path, sections) == path
+    assert path.read_text(encoding="utf-8") == "# Title\n\nintro\n\n## A\n\n| x |\n\n## Runs\n"
+
+
+def test_a_failing_section_leaves_the_old_report(tmp_path):
+    path = tmp_path / "report.md"
+    path.write_text("old", encoding="utf-8")
+
+    def sections():
+        yield "## first"
+        raise RuntimeError("section failed")
+
+    with pytest.raises(RuntimeError, match="section failed"):
+        write_report(path, sections())
+    assert path.read_text(encoding="utf-8") == "old" and [p.name for p in tmp_path.iterdir()] == ["report.md"]

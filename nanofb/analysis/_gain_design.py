@@ -20,7 +20,7 @@ plant) are reported with what their left side would need.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -201,6 +201,36 @@ def _validate(design: Design, objective: str, variables: Any, bounds: Mapping | 
     return variables, b
 
 
+def _refine(best: dict, best_score: float, score: Callable[[list[dict], np.ndarray], np.ndarray],
+            sur: Surrogate, b: dict[str, tuple[float, float]], variables: tuple[str, ...]) -> dict:
+    """Nelder-Mead from the grid's ``best`` in the unit box (log axes where the bounds are positive).
+
+    Returns the refined point where it scores no worse than ``best_score``, else ``best``.
+    """
+    # scipy.optimize takes ~0.3 s to import: kept out of `nanofb --help` (the cli imports analysis)
+    from scipy.optimize import minimize
+
+    lo = np.array([b[k][0] for k in variables])
+    hi = np.array([b[k][1] for k in variables])
+    logv = lo > 0
+    tr = lambda p: np.where(logv, np.log10(np.where(logv, p, 1.0)), p)  # noqa: E731
+    a, z = tr(lo), tr(hi)
+
+    def unpack(u: np.ndarray) -> dict:
+        v = a + np.clip(u, 0.0, 1.0) * (z - a)
+        v[logv] = 10.0 ** v[logv]
+        return dict(zip(variables, (float(x) for x in v), strict=True))
+
+    def f(u: np.ndarray) -> float:
+        p = unpack(u)
+        return float(score([p], sur([p])[1])[0])
+
+    u0 = (tr(np.array([best[k] for k in variables])) - a) / (z - a)
+    res = minimize(f, u0, method="Nelder-Mead", options={"xatol": 1e-6, "fatol": 1e-9, "maxfev": 300})
+    cand = unpack(res.x)
+    return cand if f(res.x) <= best_score else best
+
+
 def design_gains(
     design: Design, *, objective: str = "margin", bounds: Mapping[str, tuple[float, float]] | None = None,
     variables: tuple[str, ...] = ("k_x", "k_I"), margin: float = 10.0, travel: float | None = None,
@@ -238,9 +268,6 @@ def design_gains(
     -------
     GainDesignResult
     """
-    # scipy.optimize takes ~0.3 s to import: kept out of `nanofb --help` (the cli imports analysis)
-    from scipy.optimize import minimize
-
     variables, b = _validate(design, objective, variables, bounds)
     margin, travel = parse_margin(margin), parse_travel(travel)
     n_grid = n_grid or {1: 41, 2: 21, 3: 9}.get(len(variables), 6)
@@ -271,26 +298,7 @@ def design_gains(
     order = np.argsort(s, kind="stable")
     best = pts[int(order[0])]
     if refine:
-        lo = np.array([b[k][0] for k in variables])
-        hi = np.array([b[k][1] for k in variables])
-        logv = lo > 0
-        tr = lambda p: np.where(logv, np.log10(np.where(logv, p, 1.0)), p)  # noqa: E731
-        a, z = tr(lo), tr(hi)
-
-        def unpack(u: np.ndarray) -> dict:
-            v = a + np.clip(u, 0.0, 1.0) * (z - a)
-            v[logv] = 10.0 ** v[logv]
-            return dict(zip(variables, (float(x) for x in v), strict=True))
-
-        def f(u: np.ndarray) -> float:
-            p = unpack(u)
-            return float(score([p], sur([p])[1])[0])
-
-        u0 = (tr(np.array([best[k] for k in variables])) - a) / (z - a)
-        res = minimize(f, u0, method="Nelder-Mead", options={"xatol": 1e-6, "fatol": 1e-9, "maxfev": 300})
-        cand = unpack(res.x)
-        if f(res.x) <= s[order[0]]:
-            best = cand
+        best = _refine(best, float(s[order[0]]), score, sur, b, variables)
     candidates = [best] + [pts[int(i)] for i in order[:8]]
     chosen, check = None, None
     for p in candidates:

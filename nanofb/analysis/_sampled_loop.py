@@ -193,6 +193,50 @@ class SampledLoopResult:
         return plot_sampled_loop(self, ax=ax)
 
 
+def _covariances(
+    design: Design, Ts: float, maps: list, radius: np.ndarray, theta: np.ndarray, offset: np.ndarray,
+    v_ratio: np.ndarray, periodic_run: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+) -> tuple[np.ndarray, float | None, float | None, float | None]:
+    """Stationary spreads: per frozen phase, and of the velocity, the estimate and between samples.
+
+    ``periodic_run`` holds the periodic loop's covariances with their phases and ``v/v*`` (None
+    without them: the frozen phases' stand in when every phase is stable). Returns ``(sigma_x per
+    phase, sigma_x between samples, sigma_v, sigma of the estimate's error)``, None where unknown.
+    """
+    n_phases, n = len(maps), maps[0].M.shape[-1]
+    sig_inter = sig_v = sig_est = None
+    sig_f = np.full(n_phases, np.nan)
+    Ps = []
+    for i, m in enumerate(maps):
+        if radius[i] < 1.0:
+            P = dlyap_balanced(m.M, m.N @ m.W @ m.N.T)
+            Ps.append(P)
+            sig_f[i] = math.sqrt(max(P[0, 0], 0.0))
+    dphi = design.uncertainty.Dphi if design.uncertainty is not None else 0.0
+    if periodic_run is not None:
+        P_all, th_all, v_all = periodic_run
+    elif len(Ps) == n_phases:
+        P_all, th_all, v_all = (
+            np.asarray(Ps),
+            theta + dphi + 2 * math.pi * offset / design.true_plant().a,
+            v_ratio,
+        )
+    else:
+        P_all = None
+    if P_all is not None:
+        ne = maps[0].n_est
+        P_ref = P_all.mean(axis=0)
+        sig_v = float(np.sqrt(max(P_ref[1, 1], 0.0)))
+        d = np.zeros(n)
+        d[0], d[3 + ne] = -1.0, 1.0
+        sig_est = float(np.sqrt(max(d @ P_ref @ d, 0.0)))
+        sub = np.unique(np.linspace(0, len(P_all) - 1, min(len(P_all), 256)).round().astype(int))
+        sig_inter = _inter_sample(
+            design, Ts, P_all[sub], np.asarray(th_all)[sub], np.asarray(v_all)[sub], ne
+        )
+    return sig_f, sig_inter, sig_v, sig_est
+
+
 def sampled_loop(
     design: Design,
     *,
@@ -272,42 +316,30 @@ def sampled_loop(
     if periodic is None:
         periodic = K * n**3 <= 1e9
     pr = cov_p = None
-    P_per = None
+    periodic_run = None
     if periodic:
         pr, P_per, th_per, v_per = _periodic(design, choice, law, Ts, K, covariance)
         cov_p = None if P_per is None else float(np.sqrt(max(P_per[:, 0, 0].mean(), 0.0)))
+        periodic_run = None if P_per is None else (P_per, th_per, v_per)
     sig_f = sig_inter = sig_v = sig_est = None
     if covariance:
-        sig_f = np.full(n_phases, np.nan)
-        Ps = []
-        for i, m in enumerate(maps):
-            if radius[i] < 1.0:
-                P = dlyap_balanced(m.M, m.N @ m.W @ m.N.T)
-                Ps.append(P)
-                sig_f[i] = math.sqrt(max(P[0, 0], 0.0))
-        dphi = design.uncertainty.Dphi if design.uncertainty is not None else 0.0
-        if P_per is not None:
-            P_all, th_all, v_all = P_per, th_per, v_per
-        elif len(Ps) == n_phases:
-            P_all, th_all, v_all = (
-                np.asarray(Ps),
-                theta + dphi + 2 * math.pi * offset / design.true_plant().a,
-                v_ratio,
-            )
-        else:
-            P_all = None
-        if P_all is not None:
-            ne = maps[0].n_est
-            P_ref = P_all.mean(axis=0)
-            sig_v = float(np.sqrt(max(P_ref[1, 1], 0.0)))
-            d = np.zeros(n)
-            d[0], d[3 + ne] = -1.0, 1.0
-            sig_est = float(np.sqrt(max(d @ P_ref @ d, 0.0)))
-            sub = np.unique(np.linspace(0, len(P_all) - 1, min(len(P_all), 256)).round().astype(int))
-            sig_inter = _inter_sample(
-                design, Ts, P_all[sub], np.asarray(th_all)[sub], np.asarray(v_all)[sub], ne
-            )
+        sig_f, sig_inter, sig_v, sig_est = _covariances(design, Ts, maps, radius, theta, offset, v_ratio,
+                                                        periodic_run)
     cmr = float(np.max(continuous_max_real(design, feedforward, theta)))
+    hold, range_notes = _range_notes(design, Ts, sig_v, n_phases)
+    return SampledLoopResult(
+        design=design, estimator=choice.label(), feedforward=bool(feedforward), Ts=Ts, phases=theta,
+        radius=radius, eigenvalues=eig, loop_unique=unique, periodic_radius=pr,
+        period_samples=K if periodic else None, period_exact=exact, sigma_x_frozen=sig_f,
+        sigma_x_periodic=cov_p, sigma_x_inter=sig_inter, sigma_v=sig_v, sigma_estimate=sig_est,
+        continuous_max_real=cmr, hold_ratio=hold, notes=tuple(notes + range_notes),
+    )
+
+
+def _range_notes(design: Design, Ts: float, sig_v: float | None, n_phases: int) -> tuple[float, list[str]]:
+    """The held command's force error over a sample against ``F_f1`` (the hold ratio), and the notes
+    on where the loop leaves the range of this analysis (friction linear about v*, one phase only)."""
+    notes = []
     tp = design.true_plant()
     hold = (2.0 * math.pi * tp.F_f2 / tp.a + tp.k_c) * design.motion.v_star * Ts / tp.F_f1
     checks = (("the held command's force error within a sample", hold),
@@ -318,27 +350,7 @@ def sampled_loop(
                          "where friction is linear about v*; the simulated loop may not follow this analysis")
     if n_phases == 1 and (design.plant.F_f2 > 0 or design.true_plant().F_f2 > 0):
         notes.append("one frozen phase only: the lattice makes the loop phase dependent")
-    return SampledLoopResult(
-        design=design,
-        estimator=choice.label(),
-        feedforward=bool(feedforward),
-        Ts=Ts,
-        phases=theta,
-        radius=radius,
-        eigenvalues=eig,
-        loop_unique=unique,
-        periodic_radius=pr,
-        period_samples=K if periodic else None,
-        period_exact=exact,
-        sigma_x_frozen=sig_f,
-        sigma_x_periodic=cov_p,
-        sigma_x_inter=sig_inter,
-        sigma_v=sig_v,
-        sigma_estimate=sig_est,
-        continuous_max_real=cmr,
-        hold_ratio=hold,
-        notes=tuple(notes),
-    )
+    return hold, notes
 
 
 def _frozen_chunked(

@@ -22,8 +22,8 @@ from ..estimators import EstimatorChoice, FeedbackLaw, estimator_choice
 from ..html import result_html
 from ..plot import plot_sampled_region
 from ._curves import Curve, bisect_curves
-from ._stability_region import _is_log
 from ._sampled_maps import continuous_max_real, frozen_maps, spectral_radius
+from ._stability_region import _is_log
 
 __all__ = ["SAMPLED_AXES", "SampledRegionResult", "sampled_region", "sampled_radius"]
 
@@ -204,6 +204,35 @@ class SampledRegionResult:
         return plot_sampled_region(self, ax=ax)
 
 
+def _boundary(
+    design: Design, choice: EstimatorChoice, feedforward: bool, xn: str, xs: np.ndarray, yn: str,
+    ys: np.ndarray, radius: np.ndarray, Ts: float, n_phases: int, iters: int,
+) -> tuple[Curve, ...]:
+    """The curves ``rho = 1`` of the sampled loop, bisected between the grid's cells."""
+    x_log, y_log = _is_log(xs), _is_log(ys)
+
+    def margin(xv: np.ndarray, yv: np.ndarray) -> np.ndarray:
+        r, _ = sampled_radius(design, choice, feedforward, {xn: xv, yn: yv}, Ts=Ts, n_phases=n_phases)
+        with np.errstate(divide="ignore"):
+            return -np.log(r)
+
+    with np.errstate(divide="ignore"):
+        F = -np.log(radius)
+    return tuple(
+        bisect_curves(
+            margin,
+            xs,
+            ys,
+            F,
+            log_x=x_log,
+            log_y=y_log,
+            label="sampled loop: rho = 1",
+            kind="sampled",
+            iters=iters,
+        )
+    )
+
+
 def sampled_region(
     design: Design,
     *,
@@ -279,44 +308,11 @@ def sampled_region(
     curves: tuple[Curve, ...] = ()
     integer_axes = choice.name == "paper" and ({xn, yn} & {"Ts", "T"})
     if refine and not integer_axes and np.any(radius < 1) and np.any(radius >= 1):
-
-        def margin(xv: np.ndarray, yv: np.ndarray) -> np.ndarray:
-            r, _ = sampled_radius(design, choice, feedforward, {xn: xv, yn: yv}, Ts=Ts0, n_phases=n_phases)
-            with np.errstate(divide="ignore"):
-                return -np.log(r)
-
-        with np.errstate(divide="ignore"):
-            F = -np.log(radius)
-        curves = tuple(
-            bisect_curves(
-                margin,
-                xs,
-                ys,
-                F,
-                log_x=x_log,
-                log_y=y_log,
-                label="sampled loop: rho = 1",
-                kind="sampled",
-                iters=iters,
-            )
-        )
+        curves = _boundary(design, choice, feedforward, xn, xs, yn, ys, radius, Ts0, n_phases, iters)
     v = {**design.values(), "Ts": Ts0, **_est_fields(choice)}
     dp = tuple(float(v[n]) if isinstance(v.get(n), int | float) else float("nan") for n in (xn, yn))
     return SampledRegionResult(
-        design=design,
-        estimator=choice.label(),
-        feedforward=bool(feedforward),
-        x_name=xn,
-        y_name=yn,
-        x=xs,
-        y=ys,
-        x_log=x_log,
-        y_log=y_log,
-        radius=radius,
-        worst_phase=worst,
-        continuous_max_real=cmr,
-        curves=curves,
-        n_phases=int(n_phases),
-        Ts=Ts0,
-        design_point=dp,
+        design=design, estimator=choice.label(), feedforward=bool(feedforward), x_name=xn, y_name=yn,
+        x=xs, y=ys, x_log=x_log, y_log=y_log, radius=radius, worst_phase=worst, continuous_max_real=cmr,
+        curves=curves, n_phases=int(n_phases), Ts=Ts0, design_point=dp,
     )

@@ -216,6 +216,50 @@ def _nominal(values: dict, X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np
     return hurwitz, max_real < 0, max_real
 
 
+def _robust_sets(
+    design: Design, phase: str, grid: dict[str, Any], values: dict[str, float], xn: str, xs: np.ndarray,
+    yn: str, ys: np.ndarray, x_log: bool, y_log: bool,
+) -> tuple[str, dict[str, np.ndarray], list]:
+    """The exact robust sets on the grid, per phase model (both when ``Da != 0``), and their edges.
+
+    Returns the main phase model, the mask per model and the boundary curves.
+    """
+    unc = design.uncertainty
+    main = resolve_phase(design, phase)
+    masks: dict[str, np.ndarray] = {}
+    curves: list = []
+    models = PHASE_MODELS if unc.Da != 0 else (main,)
+    half = box_half_widths(design)
+    gamma_pos = np.broadcast_to(np.asarray(grid["gamma_ft"], dtype=float) > 0, (ys.size, xs.size))
+    for model in models:
+        H, _ = robust_hurwitz_min(grid, half, phase=model)
+        masks[model] = np.all(H > 0, axis=-1) & gamma_pos
+        scale = np.abs(H).reshape(-1, 3).max(axis=0) + np.finfo(float).tiny
+
+        def margin(xv: np.ndarray, yv: np.ndarray, model: str = model,
+                   scale: np.ndarray = scale) -> np.ndarray:
+            h, _ = robust_hurwitz_min({**values, xn: xv, yn: yv}, half, phase=model)
+            return (h / scale).min(axis=-1)
+
+        kind = "robust" if model == main else f"robust-{model}"
+        label = f"exact robust ({model} phases)"
+        curves += bisect_curves(margin, xs, ys, (H / scale).min(axis=-1), log_x=x_log, log_y=y_log,
+                                label=label, kind=kind)
+    return main, masks, curves
+
+
+def _floquet_region(design: Design, xn: str, xf: np.ndarray, yn: str, yf: np.ndarray, n_sub: int,
+                    method: str, progress: bool | None) -> FloquetRegion:
+    """Floquet spectral radius and frozen-time stability of the design's realization on a sub-grid."""
+    values = design.values()
+    Xf, Yf = np.meshgrid(xf, yf)
+    radius = floquet_spectral_radius(design, n_sub=n_sub, method=method, progress=progress,
+                                     **{xn: Xf, yn: Yf})
+    gamma = np.broadcast_to(np.asarray({**values, xn: Xf, yn: Yf}["gamma_ft"], dtype=float), Xf.shape)
+    frozen = np.all(frozen_hurwitz_min(design, **{xn: Xf, yn: Yf}) > 0, axis=-1) & (gamma > 0)
+    return FloquetRegion(xf, yf, radius, frozen, int(n_sub), method)
+
+
 def stability_region(
     design: Design, *, k_x: Any = None, k_I: Any = None, T: Any = None, gamma_ft: Any = None,
     axes: tuple[str, str] | None = None, robust: bool | None = None, phase: str = "auto",
@@ -305,36 +349,14 @@ def stability_region(
                                    "paper's Bounds of the uncertainties": stiff - pb["delta_x"]},
                                   values, xn, yn, _fine(xs, x_log), y_range, kind="paper")
     if robust and unc is not None:
-        main = resolve_phase(design, phase)
-        models = PHASE_MODELS if unc.Da != 0 else (main,)
-        half = box_half_widths(design)
-        gamma_pos = np.broadcast_to(np.asarray(grid["gamma_ft"], dtype=float) > 0, X.shape)
-        for model in models:
-            H, _ = robust_hurwitz_min(grid, half, phase=model)
-            masks[model] = np.all(H > 0, axis=-1) & gamma_pos
-            scale = np.abs(H).reshape(-1, 3).max(axis=0) + np.finfo(float).tiny
-
-            def margin(xv: np.ndarray, yv: np.ndarray, model: str = model,
-                       scale: np.ndarray = scale) -> np.ndarray:
-                h, _ = robust_hurwitz_min({**values, xn: xv, yn: yv}, half, phase=model)
-                return (h / scale).min(axis=-1)
-
-            kind = "robust" if model == main else f"robust-{model}"
-            label = f"exact robust ({model} phases)"
-            curves += bisect_curves(margin, xs, ys, (H / scale).min(axis=-1), log_x=x_log, log_y=y_log,
-                                    label=label, kind=kind)
+        main, masks, robust_curves = _robust_sets(design, phase, grid, values, xn, xs, yn, ys, x_log, y_log)
+        curves += robust_curves
         if mc_samples > 0 and mc_grid > 0:
             mc = _monte_carlo(design, xn, xs, yn, ys, masks[main], mc_samples, mc_grid, seed, main)
     fl = None
     if floquet:
-        xf = _fine(xs, x_log, min(floquet_grid, xs.size))
-        yf = _fine(ys, y_log, min(floquet_grid, ys.size))
-        Xf, Yf = np.meshgrid(xf, yf)
-        radius = floquet_spectral_radius(design, n_sub=n_sub, method=floquet_method, progress=progress,
-                                         **{xn: Xf, yn: Yf})
-        gamma = np.broadcast_to(np.asarray({**values, xn: Xf, yn: Yf}["gamma_ft"], dtype=float), Xf.shape)
-        frozen = np.all(frozen_hurwitz_min(design, **{xn: Xf, yn: Yf}) > 0, axis=-1) & (gamma > 0)
-        fl = FloquetRegion(xf, yf, radius, frozen, int(n_sub), floquet_method)
+        fl = _floquet_region(design, xn, _fine(xs, x_log, min(floquet_grid, xs.size)), yn,
+                             _fine(ys, y_log, min(floquet_grid, ys.size)), n_sub, floquet_method, progress)
     return RegionResult(design, xn, yn, xs, ys, x_log, y_log, hurwitz, eig_ok, max_real, paper, masks, main,
                         tuple(curves), mc, fl)
 

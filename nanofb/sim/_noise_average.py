@@ -128,6 +128,61 @@ def _em(a0, d0, aN, dN, vp0, vpp0, vpN, vppN, akink, Lm, Lp, split, c):
 
 
 @njit(cache=True, error_model="numpy")
+def _running_integrals(v, vp, vpp, p, Ep, mu, var, n, h, c, split, Lm, Lp):
+    """Running integrals ``J(v) = int_{-inf}^v psi p`` and ``K2(v) = int_{-inf}^v (psi^2 - var) p``.
+
+    Each from the nearer end (no cancellation in the tails), with the node-wise Euler-Maclaurin
+    correction; ``p`` normalized, on the grid of :func:`velocity_moments` (``2 n + 1`` nodes).
+    """
+    N = 2 * n + 1
+    J, K2 = np.empty(N), np.empty(N)
+    gJ = gK = dJ0 = dK0 = 0.0
+    for i in range(N):
+        ps = v[i] - mu
+        aj, ak2 = ps * p[i], (ps * ps - var) * p[i]
+        dj = p[i] * (1.0 + ps * Ep[i]) * vp[i] * vp[i] + aj * vpp[i]
+        dk = p[i] * (2.0 * ps + (ps * ps - var) * Ep[i]) * vp[i] * vp[i] + ak2 * vpp[i]
+        if i == 0:
+            dJ0, dK0 = dj, dk
+            J[0], K2[0] = 0.0, 0.0
+        else:
+            gJ += 0.5 * h * (aj * vp[i] + (v[i - 1] - mu) * p[i - 1] * vp[i - 1])
+            gK += 0.5 * h * (ak2 * vp[i] + ((v[i - 1] - mu) ** 2 - var) * p[i - 1] * vp[i - 1])
+            kj = kk = 0.0
+            if split and i == n:  # the slope of g from the left at the kink
+                dj, dk = -2.0 * Lm * aj, -2.0 * Lm * ak2
+            elif split and i > n:
+                kj = -2.0 * (Lm + Lp) * (-mu * p[n])
+                kk = -2.0 * (Lm + Lp) * ((mu * mu - var) * p[n])
+            J[i] = gJ - c * (dj - dJ0 + kj)
+            K2[i] = gK - c * (dk - dK0 + kk)
+    gJ = gK = dJN = dKN = 0.0
+    for i in range(N - 1, -1, -1):
+        if v[i] < mu:
+            break
+        ps = v[i] - mu
+        aj, ak2 = ps * p[i], (ps * ps - var) * p[i]
+        dj = p[i] * (1.0 + ps * Ep[i]) * vp[i] * vp[i] + aj * vpp[i]
+        dk = p[i] * (2.0 * ps + (ps * ps - var) * Ep[i]) * vp[i] * vp[i] + ak2 * vpp[i]
+        if i == N - 1:
+            dJN, dKN = dj, dk
+            J[i], K2[i] = 0.0, 0.0
+            continue
+        gJ += 0.5 * h * (aj * vp[i] + (v[i + 1] - mu) * p[i + 1] * vp[i + 1])
+        gK += 0.5 * h * (ak2 * vp[i] + ((v[i + 1] - mu) ** 2 - var) * p[i + 1] * vp[i + 1])
+        kj = kk = 0.0
+        if split and i == n:  # the slope of g from the right at the kink
+            dj, dk = 2.0 * Lp * aj, 2.0 * Lp * ak2
+        elif split and i < n:
+            kj = -2.0 * (Lm + Lp) * (-mu * p[n])
+            kk = -2.0 * (Lm + Lp) * ((mu * mu - var) * p[n])
+        # -int_v^end = -(trapezoid - c (g'(end) - g'(v) [+ kink]))
+        J[i] = -(gJ - c * (dJN - dj + kj))
+        K2[i] = -(gK - c * (dKN - dk + kk))
+    return J, K2
+
+
+@njit(cache=True, error_model="numpy")
 def velocity_moments(F, beta, m, F0, F1, v1, vr, n):
     """Moments of ``p(v | F)`` for the smooth law: ``(mu, var, D_x, corr)``.
 
@@ -179,52 +234,7 @@ def velocity_moments(F, beta, m, F0, F1, v1, vr, n):
     var = max(z2 / z0 - mu * mu, 0.0)
     for i in range(N):
         p[i] /= z0
-    # running integrals J(v) = int_{-inf}^v psi p, K2(v) = int_{-inf}^v (psi^2 - var) p from the
-    # nearer end (no cancellation in the tails), with the node-wise Euler-Maclaurin correction
-    J, K2 = np.empty(N), np.empty(N)
-    gJ = gK = dJ0 = dK0 = 0.0
-    for i in range(N):
-        ps = v[i] - mu
-        aj, ak2 = ps * p[i], (ps * ps - var) * p[i]
-        dj = p[i] * (1.0 + ps * Ep[i]) * vp[i] * vp[i] + aj * vpp[i]
-        dk = p[i] * (2.0 * ps + (ps * ps - var) * Ep[i]) * vp[i] * vp[i] + ak2 * vpp[i]
-        if i == 0:
-            dJ0, dK0 = dj, dk
-            J[0], K2[0] = 0.0, 0.0
-        else:
-            gJ += 0.5 * h * (aj * vp[i] + (v[i - 1] - mu) * p[i - 1] * vp[i - 1])
-            gK += 0.5 * h * (ak2 * vp[i] + ((v[i - 1] - mu) ** 2 - var) * p[i - 1] * vp[i - 1])
-            kj = kk = 0.0
-            if split and i == n:  # the slope of g from the left at the kink
-                dj, dk = -2.0 * Lm * aj, -2.0 * Lm * ak2
-            elif split and i > n:
-                kj = -2.0 * (Lm + Lp) * (-mu * p[n])
-                kk = -2.0 * (Lm + Lp) * ((mu * mu - var) * p[n])
-            J[i] = gJ - c * (dj - dJ0 + kj)
-            K2[i] = gK - c * (dk - dK0 + kk)
-    gJ = gK = dJN = dKN = 0.0
-    for i in range(N - 1, -1, -1):
-        if v[i] < mu:
-            break
-        ps = v[i] - mu
-        aj, ak2 = ps * p[i], (ps * ps - var) * p[i]
-        dj = p[i] * (1.0 + ps * Ep[i]) * vp[i] * vp[i] + aj * vpp[i]
-        dk = p[i] * (2.0 * ps + (ps * ps - var) * Ep[i]) * vp[i] * vp[i] + ak2 * vpp[i]
-        if i == N - 1:
-            dJN, dKN = dj, dk
-            J[i], K2[i] = 0.0, 0.0
-            continue
-        gJ += 0.5 * h * (aj * vp[i] + (v[i + 1] - mu) * p[i + 1] * vp[i + 1])
-        gK += 0.5 * h * (ak2 * vp[i] + ((v[i + 1] - mu) ** 2 - var) * p[i + 1] * vp[i + 1])
-        kj = kk = 0.0
-        if split and i == n:  # the slope of g from the right at the kink
-            dj, dk = 2.0 * Lp * aj, 2.0 * Lp * ak2
-        elif split and i < n:
-            kj = -2.0 * (Lm + Lp) * (-mu * p[n])
-            kk = -2.0 * (Lm + Lp) * ((mu * mu - var) * p[n])
-        # -int_v^end = -(trapezoid - c (g'(end) - g'(v) [+ kink]))
-        J[i] = -(gJ - c * (dJN - dj + kj))
-        K2[i] = -(gK - c * (dKN - dk + kk))
+    J, K2 = _running_integrals(v, vp, vpp, p, Ep, mu, var, n, h, c, split, Lm, Lp)
     sD = sC = 0.0
     for i in range(N):
         w = h * vp[i] * (0.5 if (i == 0 or i == N - 1) else 1.0)

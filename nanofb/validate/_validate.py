@@ -31,12 +31,12 @@ from typing import Any
 import numpy as np
 
 from .._inputs import InputError
-from .._params import Design, DesignError, Uncertainty
+from .._params import Design, DesignError, Spec, Uncertainty
 from .._ranges import check_ranges
 from ..analysis import sampled_cost_note, settled_loop_map
 from ..check import CheckResult, Condition, check_design
 from ..html import check_table_html
-from ..sim import MIN_STATIONARY_PATHS, design_controller
+from ..sim import MIN_STATIONARY_PATHS, SimResult, design_controller
 from ._metrics import stick_slip, stick_slip_window
 from ._runs import Runner, RunSettings
 from ._spec import Z95, SpecPrediction, default_t_end, round_to_samples, spec_prediction, upper_bound
@@ -170,6 +170,94 @@ def _cond(name, passed, lhs, rhs, unit, desc, relation="<") -> Condition:
     )
 
 
+def _prediction(design: Design, nominal: Design, entry: Any, controller: str | None,
+                notes: list[str]) -> SpecPrediction | None:
+    """The sampled loop's linear prediction for ``design`` where it applies (else None, with a note)."""
+    name = getattr(entry, "name", entry)
+    try:
+        known = ("paper", "direct", "kalman", "ideal", "analysis")
+        est = name if isinstance(entry, str) and name in known else None
+        cost = sampled_cost_note(nominal) if est in (None, "paper") else None
+        wanted = (est or controller is None) and not cost
+        with np.errstate(over="ignore", invalid="ignore"):  # extreme plants: an overflow is "unstable"
+            pred = spec_prediction(design, estimator=est) if wanted else None
+        if cost:
+            notes.append("no sampled-loop prediction: " + cost.split(": ", 1)[1].split("; ")[0])
+    except (DesignError, ValueError, np.linalg.LinAlgError) as exc:
+        pred = None
+        notes.append(f"no sampled-loop prediction: {exc}")
+    return pred
+
+
+def _run_conditions(d: Design, res: SimResult, tag: str, name: str, spec: Spec, limits: tuple[float, float],
+                    beside: str) -> list[Condition]:
+    """The spec's conditions on one run: no divergence, mean error, sigma_x and (if forbidden) stick-slip.
+
+    ``limits`` are the spec's mean-error and sigma_x limits [nm]; ``beside`` the linear prediction's
+    text for the sigma_x row (of the nominal plant's run).
+    """
+    lim_m, lim_s = limits
+    conds: list[Condition] = []
+    failed = res.ds.attrs["n_paths"] - res.n_ok
+    conds.append(
+        _cond(
+            f"no_divergence{tag}",
+            failed == 0,
+            failed,
+            1,
+            "paths",
+            f"paths that failed ({res.status_counts()}){_hot_tip_hint(d, name) if failed else ''}",
+        )
+    )
+    if res.n_ok < MIN_STATIONARY_PATHS:
+        return conds
+    st = res.stationary()
+    err, se = st["mean_error_nm"], st["mean_error_se_nm"]
+    ub = upper_bound(err, se)
+    conds.append(_cond(f"mean_error{tag}", ub <= lim_m, ub * 1e-9, lim_m * 1e-9, "m",
+                       f"|E(x) - x*| = {abs(err):.3g} nm + {Z95:.3g} SE ({se:.2g} nm) vs spec "
+                       f"mean_error_max; linear prediction 0 nm"))
+    sig, sse = st["sigma_x_nm"], st["sigma_x_se_nm"]
+    ub = upper_bound(sig, sse)
+    conds.append(_cond(f"sigma_x{tag}", ub <= lim_s, ub * 1e-9, lim_s * 1e-9, "m",
+                       f"sigma_x sim {sig:.3g} nm + {Z95:.3g} SE ({sse:.2g} nm) vs spec sigma_x_max"
+                       + beside))
+    if spec.stick_slip == "forbid":
+        slip = stick_slip(res, d, threshold=spec.stick_slip_threshold)
+        conds.append(
+            _cond(
+                f"no_stick_slip{tag}",
+                slip.present is False,
+                slip.index,
+                spec.stick_slip_threshold,
+                "1",
+                "max windowed velocity / v* (quarter lattice period window); fails when "
+                f"noise-dominated (noise floor {slip.noise_floor:.3g} v*)",
+            )
+        )
+    return conds
+
+
+def _duration(t_end: float | None, nominal: Design, Ts: float, pred: SpecPrediction | None,
+              notes: list[str]) -> float:
+    """``t_end`` checked against ``Ts`` (default 10 slowest time constants), with notes on its length."""
+    tau = pred.tau_slowest if pred is not None else math.inf
+    if t_end is None:
+        t_end = default_t_end(nominal, tau)
+    elif not (isinstance(t_end, int | float) and math.isfinite(t_end) and t_end > 0):
+        raise InputError("t_end", f"must be a positive number of seconds, got {t_end!r}")
+    elif abs(round_to_samples(t_end, Ts) - t_end) > 1e-9 * t_end:
+        raise InputError("t_end", f"{t_end:g} s must be a multiple of Ts = {Ts:g} s "
+                         f"(e.g. {round_to_samples(t_end, Ts):.9g} s)")
+    if math.isfinite(tau) and t_end < 5.0 * tau:
+        notes.append(f"t_end = {t_end:.4g} s is shorter than 5 tau = {5 * tau:.4g} s (slowest closed-loop "
+                     f"time constant tau = {tau:.4g} s): the stationary window may not be stationary")
+    elif not math.isfinite(tau) and pred is not None:
+        notes.append(f"the sampled loop is not stable (spectral radius {pred.spectral_radius:.6g} >= 1): "
+                     "no time constant to size t_end by")
+    return t_end
+
+
 def validate_design(
     design: Design,
     *,
@@ -231,32 +319,8 @@ def validate_design(
     entry = design_controller(**design.controller.choice()) if controller is None else controller
     name = getattr(entry, "name", entry)
     notes: list[str] = []
-    try:
-        known = ("paper", "direct", "kalman", "ideal", "analysis")
-        est = name if isinstance(entry, str) and name in known else None
-        cost = sampled_cost_note(nominal) if est in (None, "paper") else None
-        wanted = (est or controller is None) and not cost
-        with np.errstate(over="ignore", invalid="ignore"):  # extreme plants: an overflow is "unstable"
-            pred = spec_prediction(design, estimator=est) if wanted else None
-        if cost:
-            notes.append("no sampled-loop prediction: " + cost.split(": ", 1)[1].split("; ")[0])
-    except (DesignError, ValueError, np.linalg.LinAlgError) as exc:
-        pred = None
-        notes.append(f"no sampled-loop prediction: {exc}")
-    tau = pred.tau_slowest if pred is not None else math.inf
-    if t_end is None:
-        t_end = default_t_end(nominal, tau)
-    elif not (isinstance(t_end, int | float) and math.isfinite(t_end) and t_end > 0):
-        raise InputError("t_end", f"must be a positive number of seconds, got {t_end!r}")
-    elif abs(round_to_samples(t_end, Ts) - t_end) > 1e-9 * t_end:
-        raise InputError("t_end", f"{t_end:g} s must be a multiple of Ts = {Ts:g} s "
-                         f"(e.g. {round_to_samples(t_end, Ts):.9g} s)")
-    if math.isfinite(tau) and t_end < 5.0 * tau:
-        notes.append(f"t_end = {t_end:.4g} s is shorter than 5 tau = {5 * tau:.4g} s (slowest closed-loop "
-                     f"time constant tau = {tau:.4g} s): the stationary window may not be stationary")
-    elif not math.isfinite(tau) and pred is not None:
-        notes.append(f"the sampled loop is not stable (spectral radius {pred.spectral_radius:.6g} >= 1): "
-                     "no time constant to size t_end by")
+    pred = _prediction(design, nominal, entry, controller, notes)
+    t_end = _duration(t_end, nominal, Ts, pred, notes)
     robust = spec.is_robust(design)
     settings = RunSettings(n_paths=n_paths, t_end=float(t_end), seed=seed, progress=progress, force=force,
                            scheduler=scheduler)
@@ -277,45 +341,9 @@ def validate_design(
                   f"{pred.sigma_x_continuous:.3g} nm")
     conds: list[Condition] = []
     for d in designs:
-        res = runner.run(d, entry)
         tag = "" if d is nominal else f"@{d.name.split('[', 1)[-1].rstrip(']')}"
-        failed = res.ds.attrs["n_paths"] - res.n_ok
-        conds.append(
-            _cond(
-                f"no_divergence{tag}",
-                failed == 0,
-                failed,
-                1,
-                "paths",
-                f"paths that failed ({res.status_counts()}){_hot_tip_hint(d, name) if failed else ''}",
-            )
-        )
-        if res.n_ok < MIN_STATIONARY_PATHS:
-            continue
-        st = res.stationary()
-        err, se = st["mean_error_nm"], st["mean_error_se_nm"]
-        ub = upper_bound(err, se)
-        conds.append(_cond(f"mean_error{tag}", ub <= lim_m, ub * 1e-9, lim_m * 1e-9, "m",
-                           f"|E(x) - x*| = {abs(err):.3g} nm + {Z95:.3g} SE ({se:.2g} nm) vs spec "
-                           f"mean_error_max; linear prediction 0 nm"))
-        sig, sse = st["sigma_x_nm"], st["sigma_x_se_nm"]
-        ub = upper_bound(sig, sse)
-        conds.append(_cond(f"sigma_x{tag}", ub <= lim_s, ub * 1e-9, lim_s * 1e-9, "m",
-                           f"sigma_x sim {sig:.3g} nm + {Z95:.3g} SE ({sse:.2g} nm) vs spec sigma_x_max"
-                           + (beside if d is nominal else "")))
-        if spec.stick_slip == "forbid":
-            slip = stick_slip(res, d, threshold=spec.stick_slip_threshold)
-            conds.append(
-                _cond(
-                    f"no_stick_slip{tag}",
-                    slip.present is False,
-                    slip.index,
-                    spec.stick_slip_threshold,
-                    "1",
-                    "max windowed velocity / v* (quarter lattice period window); fails when "
-                    f"noise-dominated (noise floor {slip.noise_floor:.3g} v*)",
-                )
-            )
+        conds += _run_conditions(d, runner.run(d, entry), tag, name, spec, (lim_m, lim_s),
+                                 beside if d is nominal else "")
     check = CheckResult(
         design=design.name, conditions=tuple(conds), margin=1.0, travel=design.motion.v_star * t_end * 1e-9
     )
