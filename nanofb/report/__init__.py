@@ -4,6 +4,7 @@ The validation machinery it uses (runs, stick-slip criterion, linear
 predictions) is :mod:`nanofb.validate`.
 """
 
+from ._analysis_section import analysis_section as analysis_section
 from ._claims import PAPER_CLAIMS as PAPER_CLAIMS
 from ._claims import Claim as Claim
 from ._claims_section import Row as Row
@@ -22,6 +23,5 @@ from ._regimes import regime_design as regime_design
 from ._reproduce import ESTIMATORS as ESTIMATORS
 from ._reproduce import Reproduction as Reproduction
 from ._reproduce import reproduce as reproduce
-from ._sections import analysis_section as analysis_section
-from ._sections import weak_noise_section as weak_noise_section
+from ._weak_section import weak_noise_section as weak_noise_section
 from ._works_section import works_section as works_section

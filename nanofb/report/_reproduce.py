@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -14,6 +15,7 @@ from ..check import CheckResult, check_design
 from ..sim import MIN_STATIONARY_PATHS, SimResult
 from ..validate import Runner, RunSettings, StickSlip, stick_slip
 from . import _figures
+from ._analysis_section import analysis_section
 from ._check_section import checks_markdown
 from ._claims_section import Row, claim_rows, claims_markdown
 from ._conclusions import conclusions as make_conclusions
@@ -24,8 +26,9 @@ from ._noise_section import NOISE_PLAN, NOISE_PLAN_QUICK, noise_section, regime_
 from ._regimes import NOISE_REGIMES, decide_regimes, regime_design, regimes_markdown
 from ._runs_section import runs_markdown
 from ._sampled_section import sampled_data_section
-from ._sections import ESTIMATORS, analysis_section, weak_noise_section, weak_run_size
+from ._sections import ESTIMATORS
 from ._statistics_section import statistics_markdown
+from ._weak_section import weak_noise_section, weak_run_size
 from ._works_section import default_design_file, works_section
 
 __all__ = ["Reproduction", "reproduce", "ESTIMATORS"]
@@ -136,18 +139,25 @@ def reproduce(
     result = Reproduction(out=out, rows=rows, figures=figures, checks=checks, runs=runner.log,
                           conclusions=conclusions, wall_time_s=time.perf_counter() - t_start, quick=quick,
                           extra=extra)
-    md = {key: text for key, (text, _) in sections.items()}
-    write_report(result.report, (
-        intro_markdown(quick=quick, settings=settings, conclusions=conclusions),
-        claims_markdown(rows),
-        regimes_markdown(regime_rows, regime_numbers),
-        md["noise"], md["estimator"], md["works"],
-        statistics_markdown(stats, stats_unc, slip),
-        checks_markdown(checks),
-        md["analysis"], md["weak_noise"], md["sampled_data"],
-        runs_markdown(result.runs, result.wall_time_s),
-    ))
+    write_report(result.report, _report_parts(result, settings, {k: md for k, (md, _) in sections.items()}))
     return result
+
+
+def _report_parts(result: Reproduction, settings: RunSettings, md: dict[str, str]) -> Iterator[str]:
+    """The report's sections in order, each made when the writer asks for it.
+
+    The tables come from ``result``; ``md`` holds the Markdown of the sections that ran their own
+    ensembles or analyses, by their ``extra`` key.
+    """
+    x = result.extra
+    yield intro_markdown(quick=result.quick, settings=settings, conclusions=result.conclusions)
+    yield claims_markdown(result.rows)
+    yield regimes_markdown(x["regimes"], x["regime_numbers"])
+    yield from (md[k] for k in ("noise", "estimator", "works"))
+    yield statistics_markdown(x["stationary"], x["stationary_uncertain"], x["stick_slip"])
+    yield checks_markdown(result.checks)
+    yield from (md[k] for k in ("analysis", "weak_noise", "sampled_data"))
+    yield runs_markdown(result.runs, result.wall_time_s)
 
 
 @dataclass(frozen=True)
