@@ -55,14 +55,6 @@ LAZY_INTERNAL = {
     "nanofb.sweep": ("nanofb.sim.dask_backend",),
 }
 
-#: Circles that other work removes, each with why it exists; the test fails once one is gone, so
-#: that its entry goes too.
-KNOWN_CIRCLES: dict[frozenset[str], str] = {
-    frozenset({"nanofb.sim._ensemble", "nanofb.sim.dask_backend"}):
-        "simulate dispatches to the Dask back end, whose tasks call simulate (issue 23: the run-settings "
-        "rework of simulate owns it)",
-}
-
 
 def _within(module: str, name: str) -> bool:
     """``module`` is the entry ``name`` or lies in it (the root entry contains only itself)."""
@@ -360,11 +352,8 @@ def _sources() -> dict[str, tuple[str, bool]]:
 
 def test_no_import_circle():
     """No module imports itself round a circle, not even through a lazy or ``TYPE_CHECKING`` import."""
-    found = circles(import_graph(_sources()))
-    new = [sorted(c) for c in found if c not in KNOWN_CIRCLES]
-    assert not new, f"import circles: {new}"
-    gone = [sorted(c) for c in KNOWN_CIRCLES if c not in found]
-    assert not gone, f"these circles are gone: remove them from KNOWN_CIRCLES: {gone}"
+    found = [sorted(c) for c in circles(import_graph(_sources()))]
+    assert not found, f"import circles: {found}"
 
 
 def test_the_circle_check_catches_a_circle():

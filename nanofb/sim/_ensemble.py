@@ -206,7 +206,8 @@ def simulate(
         options = {k: v for k, v in locals().items() if k not in ("design", "scheduler", "chunk_paths")}
         from .dask_backend import simulate_distributed  # Dask is optional and heavy: only when asked for
 
-        return simulate_distributed(design, scheduler=scheduler, chunk_paths=chunk_paths, **options)
+        return simulate_distributed(design, scheduler=scheduler, chunk_paths=chunk_paths, run=simulate,
+                                    **options)
     if chunk_paths is not None:
         raise DesignError("chunk_paths", "needs a scheduler (chunks are Dask tasks)")
     entry, cc, controller = _resolve(controller, controller_impl)

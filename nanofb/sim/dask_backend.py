@@ -39,7 +39,6 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
 
 from .._config import open_progress_bar
 from .._params import DesignError
-from ._ensemble import simulate
 from ._result import SimResult
 
 __all__ = ["CONNECT_TIMEOUT_S", "RETRIES", "parse_scheduler", "connect", "simulate_distributed",
@@ -169,10 +168,11 @@ def one_thread() -> Iterator[None]:
         numba.set_num_threads(n0)
 
 
-def run_chunk(design: Any, options: dict[str, Any], first_path: int, n_paths: int) -> xr.Dataset:
-    """Task body: paths ``first_path .. first_path + n_paths - 1`` of the ensemble."""
+def run_chunk(run: Callable[..., SimResult], design: Any, options: dict[str, Any], first_path: int,
+              n_paths: int) -> xr.Dataset:
+    """Task body: paths ``first_path .. first_path + n_paths - 1`` of the ensemble, by ``run``."""
     with one_thread():
-        res = simulate(design, **options, n_paths=n_paths, first_path=first_path, progress=False)
+        res = run(design, **options, n_paths=n_paths, first_path=first_path, progress=False)
     return res.ds
 
 
@@ -199,9 +199,9 @@ def merge_chunks(parts: list[xr.Dataset], *, first_path: int, wall_time_s: float
     return ds
 
 
-def simulate_distributed(design: Any, *, scheduler: Any, chunk_paths: int | None = None,
-                         n_paths: int = 20, first_path: int = 0, progress: bool = True,
-                         **options: Any) -> SimResult:
+def simulate_distributed(design: Any, *, scheduler: Any, run: Callable[..., SimResult],
+                         chunk_paths: int | None = None, n_paths: int = 20, first_path: int = 0,
+                         progress: bool = True, **options: Any) -> SimResult:
     """:func:`~nanofb.sim.simulate` with the paths split into chunks run as Dask tasks.
 
     Parameters
@@ -209,6 +209,9 @@ def simulate_distributed(design: Any, *, scheduler: Any, chunk_paths: int | None
     design : Design
     scheduler : str or distributed.Client
         See :func:`connect`.
+    run : callable
+        The in-process simulator each task calls, :func:`nanofb.sim.simulate` (which passes
+        itself, so that this module does not import it back).
     chunk_paths : int or None
         Paths per task; default ``ceil(n_paths / worker threads)``, one chunk per core.
     n_paths, first_path, progress, **options
@@ -230,7 +233,7 @@ def simulate_distributed(design: Any, *, scheduler: Any, chunk_paths: int | None
     with connect(scheduler) as client:
         size = int(chunk_paths) if chunk_paths is not None else math.ceil(n_paths / worker_threads(client))
         wall0 = time.perf_counter()
-        futures = {client.submit(run_chunk, design, options, f, n, pure=False, retries=RETRIES): f
+        futures = {client.submit(run_chunk, run, design, options, f, n, pure=False, retries=RETRIES): f
                    for f, n in _chunks(first_path, n_paths, size)}
         bar = open_progress_bar(total=n_paths, desc=f"simulate {name} on dask", enabled=progress, unit="path")
         parts: dict[int, xr.Dataset] = {}
