@@ -5,7 +5,7 @@ package holds the table of conditions, their pass rule and the result objects.
 See ``docs/conditions.md`` for the derivation of each condition.
 """
 
-from ..html import check_table_html as check_table_html  # its old home: kept for callers
+from ..html import check_table_html as check_table_html  # rendered in nanofb.html; kept here for callers
 from ..html import result_html as result_html
 from ._check import DEFAULT_DURATION as DEFAULT_DURATION
 from ._check import WINDOW_CONDITIONS as WINDOW_CONDITIONS
