@@ -20,10 +20,23 @@ from .._design_file import design_to_toml
 from .._params import Design, DesignError, resolve_Ts
 from .._version import __version__
 from ..estimators import Direct, Kalman
-from ..sim import ControllerEntry, PaperEstimator, design_controller, law_params
-from ..sim._kcontrol import LP_A, LP_F2, LP_FMEAN, LP_K, LP_KC, LP_KI, LP_KX, LP_TS, LP_VS
-from ..sim._loop import root_constants
-from ..sim._registry import CONTROLLERS
+from ..sim import (
+    CONTROLLERS,
+    LP_A,
+    LP_F2,
+    LP_FMEAN,
+    LP_K,
+    LP_KC,
+    LP_KI,
+    LP_KX,
+    LP_TS,
+    LP_VS,
+    ControllerEntry,
+    PaperEstimator,
+    design_controller,
+    law_params,
+    root_constants,
+)
 
 __all__ = ["SCHEMA", "SCHEMA_VERSION", "EXPORTABLE", "controller_document", "check_document", "linear_part"]
 

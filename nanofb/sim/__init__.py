@@ -28,6 +28,15 @@ from ._integrators import Scheme as Scheme
 from ._integrators import StepControl as StepControl
 from ._jit import caching_disabled as caching_disabled
 from ._kcontrol import INIT_SIG as INIT_SIG
+from ._kcontrol import LP_A as LP_A
+from ._kcontrol import LP_F2 as LP_F2
+from ._kcontrol import LP_FMEAN as LP_FMEAN
+from ._kcontrol import LP_K as LP_K
+from ._kcontrol import LP_KC as LP_KC
+from ._kcontrol import LP_KI as LP_KI
+from ._kcontrol import LP_KX as LP_KX
+from ._kcontrol import LP_TS as LP_TS
+from ._kcontrol import LP_VS as LP_VS
 from ._kcontrol import N_LAW_P as N_LAW_P
 from ._kcontrol import N_LAW_S as N_LAW_S
 from ._kcontrol import STEP_SIG as STEP_SIG
@@ -38,6 +47,7 @@ from ._kcontrol import law_rhs as law_rhs
 from ._kcontrol import law_start as law_start
 from ._kstatespace import statespace_controller as statespace_controller
 from ._loop import nearest_roots as nearest_roots
+from ._loop import root_constants as root_constants
 from ._preflight import RunCost as RunCost
 from ._preflight import check_cost as check_cost
 from ._registry import CONTROLLERS as CONTROLLERS
@@ -53,6 +63,8 @@ from ._result import SimResult as SimResult
 from ._step_choice import default_dt as default_dt
 
 __all__ = [
+    # the law's parameter layout (nanofb.export reads it)
+    "LP_A", "LP_F2", "LP_FMEAN", "LP_K", "LP_KC", "LP_KI", "LP_KX", "LP_TS", "LP_VS", "root_constants",
     "simulate",
     "simulation_cost",
     "check_cost",
