@@ -16,6 +16,7 @@ defaults where the design has no ``[spec]``):
     predictions beside (the sampled loop's ``dlyap`` and the continuous Lyapunov variance).
 ``no_stick_slip`` (unless ``spec.stick_slip = "allow"``)
     stick-slip index (see :class:`~nanofb.validate.StickSlip`) below ``spec.stick_slip_threshold``.
+
 ``no_stick_slip_paths`` (unless ``spec.stick_slip = "allow"``)
     the same criterion on every path (:class:`~nanofb.validate.PathSlips`): the largest per-path
     index against ``threshold + z f`` (the threshold net of one path's noise floor ``f``).
@@ -41,17 +42,18 @@ from __future__ import annotations
 import itertools
 import math
 import sys
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
 
 from .._inputs import InputError
-from .._params import Design, DesignError, Uncertainty
+from .._params import Design, DesignError, Spec, Uncertainty
 from .._ranges import check_ranges
 from ..analysis import sampled_cost_note, settled_loop_map
-from ..check import CheckResult, Condition, check_design, check_table_html
-from ..sim import MIN_STATIONARY_PATHS, design_controller
+from ..check import CheckResult, Condition, check_design
+from ..html import check_table_html
+from ..sim import MIN_STATIONARY_PATHS, SimResult, design_controller
 from ._metrics import PathSlips, path_slips_of, stick_slip, stick_slip_window
 from ._runs import Runner, RunSettings
 from ._spec import (
@@ -70,6 +72,7 @@ __all__ = ["ValidationResult", "validate_design", "box_corners", "box_samples", 
 
 #: Controllers that pass the true position to the law (no force-to-position calibration).
 _POSITION_PASSING = ("ideal", "analysis")
+
 
 _SRC = "nanofb: nanofb/validate/_validate.py"
 
@@ -254,6 +257,135 @@ def _cond(name, passed, lhs, rhs, unit, desc, relation="<") -> Condition:
     )
 
 
+def _prediction(design: Design, nominal: Design, entry: Any, controller: str | None,
+                notes: list[str]) -> SpecPrediction | None:
+    """The sampled loop's linear prediction for ``design`` where it applies (else None, with a note)."""
+    name = getattr(entry, "name", entry)
+    try:
+        known = ("paper", "direct", "kalman", "ideal", "analysis")
+        est = name if isinstance(entry, str) and name in known else None
+        cost = sampled_cost_note(nominal) if est in (None, "paper") else None
+        wanted = (est or controller is None) and not cost
+        with np.errstate(over="ignore", invalid="ignore"):  # extreme plants: an overflow is "unstable"
+            pred = spec_prediction(design, estimator=est) if wanted else None
+        if cost:
+            notes.append("no sampled-loop prediction: " + cost.split(": ", 1)[1].split("; ")[0])
+    except (DesignError, ValueError, np.linalg.LinAlgError) as exc:
+        pred = None
+        notes.append(f"no sampled-loop prediction: {exc}")
+    return pred
+
+
+def _run_conditions(d: Design, res: SimResult, tag: str, name: str, spec: Spec, limits: tuple[float, float],
+                    beside: str, found: _Found) -> list[Condition]:
+    """The spec's conditions on one run: no divergence, mean error, sigma_x, stick-slip, slip bounds.
+
+    ``limits`` are the spec's mean-error and sigma_x limits [nm]; ``beside`` the linear prediction's
+    text for the sigma_x row (of the nominal plant's run); ``found`` collects the run's per-path
+    slip measures, calibration offset and its note.
+    """
+    lim_m, lim_s = limits
+    conds: list[Condition] = []
+    failed = res.ds.attrs["n_paths"] - res.n_ok
+    conds.append(
+        _cond(
+            f"no_divergence{tag}",
+            failed == 0,
+            failed,
+            1,
+            "paths",
+            f"paths that failed ({res.status_counts()}){_hot_tip_hint(d, name) if failed else ''}",
+        )
+    )
+    if res.n_ok < MIN_STATIONARY_PATHS:
+        return conds
+    st = res.stationary()
+    err, se = st["mean_error_nm"], st["mean_error_se_nm"]
+    ub = upper_bound(err, se)
+    off = calibration_offset(d, name)
+    found.offsets.append((d.name, off))
+    conds.append(_cond(f"mean_error{tag}", ub <= lim_m, ub * 1e-9, lim_m * 1e-9, "m",
+                       f"E(x) - x* = {err:.3g} nm (|.| + {Z95:.3g} SE, SE {se:.2g} nm) vs spec "
+                       f"mean_error_max; calibration offset eps F_f(v*)/k_c = {off:.3g} nm (no causal "
+                       "loop removes it); linear prediction 0 nm"))
+    sig, sse = st["sigma_x_nm"], st["sigma_x_se_nm"]
+    ub = upper_bound(sig, sse)
+    conds.append(_cond(f"sigma_x{tag}", ub <= lim_s, ub * 1e-9, lim_s * 1e-9, "m",
+                       f"sigma_x sim {sig:.3g} nm + {Z95:.3g} SE ({sse:.2g} nm) vs spec sigma_x_max"
+                       + beside))
+    if spec.stick_slip == "forbid":
+        slip = stick_slip(res, d, threshold=spec.stick_slip_threshold)
+        conds.append(
+            _cond(
+                f"no_stick_slip{tag}",
+                slip.present is False,
+                slip.index,
+                spec.stick_slip_threshold,
+                "1",
+                "max windowed velocity / v* (quarter lattice period window); fails when "
+                f"noise-dominated (noise floor {slip.noise_floor:.3g} v*)",
+            )
+        )
+    conds.extend(_path_conditions(res, d, spec, tag, found.slips))
+    found.notes.append(_run_note(d.name, err, off, found.slips[-1][1]))
+    return conds
+
+
+@dataclass
+class _Found:
+    """What the runs measure beside their conditions: per-path slips, calibration offsets, notes."""
+
+    notes: list[str]
+    slips: list[tuple[str, PathSlips]] = field(default_factory=list)
+    offsets: list[tuple[str, float]] = field(default_factory=list)
+
+
+
+
+def _duration(t_end: float | None, nominal: Design, Ts: float, pred: SpecPrediction | None,
+              notes: list[str]) -> float:
+    """``t_end`` checked against ``Ts`` (default 10 slowest time constants), with notes on its length."""
+    tau = pred.tau_slowest if pred is not None else math.inf
+    if t_end is None:
+        t_end = default_t_end(nominal, tau)
+    elif not (isinstance(t_end, int | float) and math.isfinite(t_end) and t_end > 0):
+        raise InputError("t_end", f"must be a positive number of seconds, got {t_end!r}")
+    elif abs(round_to_samples(t_end, Ts) - t_end) > 1e-9 * t_end:
+        raise InputError("t_end", f"{t_end:g} s must be a multiple of Ts = {Ts:g} s "
+                         f"(e.g. {round_to_samples(t_end, Ts):.9g} s)")
+    if math.isfinite(tau) and t_end < 5.0 * tau:
+        notes.append(f"t_end = {t_end:.4g} s is shorter than 5 tau = {5 * tau:.4g} s (slowest closed-loop "
+                     f"time constant tau = {tau:.4g} s): the stationary window may not be stationary")
+    elif not math.isfinite(tau) and pred is not None:
+        notes.append(f"the sampled loop is not stable (spectral radius {pred.spectral_radius:.6g} >= 1): "
+                     "no time constant to size t_end by")
+    return t_end
+
+
+def _before_runs(design: Design, nominal: Design, runner: Runner, plan: list[tuple[Design, Any]], name: str,
+                 robust: bool, t_end: float, notes: list[str]) -> list[Condition]:
+    """Before the runs: the scan judged, the pre-flight (said), and the calibration offset's condition."""
+    spec = design.spec_or_default
+    need = scan_t_end(nominal)
+    if t_end < need * (1.0 - 1e-9):
+        notes.append(f"t_end = {t_end:.6g} s judges {judged_travel(nominal, t_end):.4g} nm of travel, less "
+                     f"than spec scan_length = {spec.scan_length_limit(design):.4g} nm (needs t_end >= "
+                     f"{need:.6g} s)")
+    total = runner.preflight(f"validate {design.name}", plan)
+    if total is not None:
+        notes.append(_cost_note(nominal, total, len(plan), float(t_end)))
+        if runner.progress:
+            print(f"nanofb: validate {design.name}: {notes[-1]}", file=sys.stderr, flush=True)
+    worst = worst_calibration_offset(design, name) if robust else 0.0
+    if worst == 0:
+        return []
+    lim = spec.mean_error_limit(design)
+    return [_cond("calibration_offset", worst <= lim, worst * 1e-9, lim * 1e-9, "m",
+                  f"|eps| F_f(v*)/k_c = {worst:.3g} nm, largest over the uncertainty box (eps = Dk_c/k_c "
+                  f"up to {abs(design.uncertainty.Dk_c) / design.plant.k_c:.3g}): a k_c error no causal "
+                  "loop removes, vs spec mean_error_max")]
+
+
 def validate_design(
     design: Design,
     *,
@@ -315,32 +447,8 @@ def validate_design(
     entry = design_controller(**design.controller.choice()) if controller is None else controller
     name = getattr(entry, "name", entry)
     notes: list[str] = []
-    try:
-        known = ("paper", "direct", "kalman", "ideal", "analysis")
-        est = name if isinstance(entry, str) and name in known else None
-        cost = sampled_cost_note(nominal) if est in (None, "paper") else None
-        wanted = (est or controller is None) and not cost
-        with np.errstate(over="ignore", invalid="ignore"):  # extreme plants: an overflow is "unstable"
-            pred = spec_prediction(design, estimator=est) if wanted else None
-        if cost:
-            notes.append("no sampled-loop prediction: " + cost.split(": ", 1)[1].split("; ")[0])
-    except (DesignError, ValueError, np.linalg.LinAlgError) as exc:
-        pred = None
-        notes.append(f"no sampled-loop prediction: {exc}")
-    tau = pred.tau_slowest if pred is not None else math.inf
-    if t_end is None:
-        t_end = default_t_end(nominal, tau)
-    elif not (isinstance(t_end, int | float) and math.isfinite(t_end) and t_end > 0):
-        raise InputError("t_end", f"must be a positive number of seconds, got {t_end!r}")
-    elif abs(round_to_samples(t_end, Ts) - t_end) > 1e-9 * t_end:
-        raise InputError("t_end", f"{t_end:g} s must be a multiple of Ts = {Ts:g} s "
-                         f"(e.g. {round_to_samples(t_end, Ts):.9g} s)")
-    if math.isfinite(tau) and t_end < 5.0 * tau:
-        notes.append(f"t_end = {t_end:.4g} s is shorter than 5 tau = {5 * tau:.4g} s (slowest closed-loop "
-                     f"time constant tau = {tau:.4g} s): the stationary window may not be stationary")
-    elif not math.isfinite(tau) and pred is not None:
-        notes.append(f"the sampled loop is not stable (spectral radius {pred.spectral_radius:.6g} >= 1): "
-                     "no time constant to size t_end by")
+    pred = _prediction(design, nominal, entry, controller, notes)
+    t_end = _duration(t_end, nominal, Ts, pred, notes)
     robust = spec.is_robust(design)
     settings = RunSettings(n_paths=n_paths, t_end=float(t_end), seed=seed, progress=progress, force=force,
                            scheduler=scheduler)
@@ -352,82 +460,24 @@ def validate_design(
     if not t_end / 2 > 9.0 * w / 8.0:
         raise InputError("t_end", f"must exceed {9.0 * w / 4.0:.3g} s: the stick-slip criterion needs the "
                          f"second half of the run longer than 9/8 of its window a/(4 v*) = {w:.3g} s")
-    need = scan_t_end(nominal)
-    if t_end < need * (1.0 - 1e-9):
-        notes.append(f"t_end = {t_end:.6g} s judges {judged_travel(nominal, t_end):.4g} nm of travel, less "
-                     f"than spec scan_length = {spec.scan_length_limit(design):.4g} nm (needs t_end >= "
-                     f"{need:.6g} s)")
-    total = runner.preflight(f"validate {design.name}", [(d, entry) for d in designs])
-    if total is not None:
-        notes.append(_cost_note(nominal, total, len(designs), float(t_end)))
-        if runner.progress:
-            print(f"nanofb: validate {design.name}: {notes[-1]}", file=sys.stderr, flush=True)
+    conds = _before_runs(design, nominal, runner, [(d, entry) for d in designs], name, robust, t_end, notes)
+    found = _Found(notes)
     lim_m, lim_s = spec.mean_error_limit(design), spec.sigma_x_limit(design)
-    conds: list[Condition] = []
-    offsets: list[tuple[str, float]] = []
-    slips: list[tuple[str, PathSlips]] = []
-    worst = worst_calibration_offset(design, name) if robust else 0.0
-    if worst > 0:
-        conds.append(_cond("calibration_offset", worst <= lim_m, worst * 1e-9, lim_m * 1e-9, "m",
-                           f"|eps| F_f(v*)/k_c = {worst:.3g} nm, largest over the uncertainty box "
-                           f"(eps = Dk_c/k_c up to {abs(design.uncertainty.Dk_c) / design.plant.k_c:.3g}): "
-                           "a k_c error no causal loop removes, vs spec mean_error_max"))
     beside = ""
     if pred is not None:
         sx = "unstable" if pred.sigma_x_sampled is None else f"{pred.sigma_x_sampled:.3g} nm"
         beside = (f"; linear prediction: sampled loop ({pred.estimator}) {sx}, continuous "
                   f"{pred.sigma_x_continuous:.3g} nm")
     for d in designs:
-        res = runner.run(d, entry)
         tag = "" if d is nominal else f"@{d.name.split('[', 1)[-1].rstrip(']')}"
-        failed = res.ds.attrs["n_paths"] - res.n_ok
-        conds.append(
-            _cond(
-                f"no_divergence{tag}",
-                failed == 0,
-                failed,
-                1,
-                "paths",
-                f"paths that failed ({res.status_counts()}){_hot_tip_hint(d, name) if failed else ''}",
-            )
-        )
-        if res.n_ok < MIN_STATIONARY_PATHS:
-            continue
-        st = res.stationary()
-        err, se = st["mean_error_nm"], st["mean_error_se_nm"]
-        ub = upper_bound(err, se)
-        off = calibration_offset(d, name)
-        offsets.append((d.name, off))
-        conds.append(_cond(f"mean_error{tag}", ub <= lim_m, ub * 1e-9, lim_m * 1e-9, "m",
-                           f"E(x) - x* = {err:.3g} nm (|.| + {Z95:.3g} SE, SE {se:.2g} nm) vs spec "
-                           f"mean_error_max; calibration offset eps F_f(v*)/k_c = {off:.3g} nm (no causal "
-                           "loop removes it); linear prediction 0 nm"))
-        sig, sse = st["sigma_x_nm"], st["sigma_x_se_nm"]
-        ub = upper_bound(sig, sse)
-        conds.append(_cond(f"sigma_x{tag}", ub <= lim_s, ub * 1e-9, lim_s * 1e-9, "m",
-                           f"sigma_x sim {sig:.3g} nm + {Z95:.3g} SE ({sse:.2g} nm) vs spec sigma_x_max"
-                           + (beside if d is nominal else "")))
-        if spec.stick_slip == "forbid":
-            slip = stick_slip(res, d, threshold=spec.stick_slip_threshold)
-            conds.append(
-                _cond(
-                    f"no_stick_slip{tag}",
-                    slip.present is False,
-                    slip.index,
-                    spec.stick_slip_threshold,
-                    "1",
-                    "max windowed velocity / v* (quarter lattice period window); fails when "
-                    f"noise-dominated (noise floor {slip.noise_floor:.3g} v*)",
-                )
-            )
-        conds.extend(_path_conditions(res, d, spec, tag, slips))
-        notes.append(_run_note(d.name, err, off, slips[-1][1]))
+        conds += _run_conditions(d, runner.run(d, entry), tag, name, spec, (lim_m, lim_s),
+                                 beside if d is nominal else "", found)
     check = CheckResult(
         design=design.name, conditions=tuple(conds), margin=1.0, travel=design.motion.v_star * t_end * 1e-9
     )
     return ValidationResult(check=check, runs=runner.log, corners=len(box), samples=len(inside),
                             t_end=float(t_end), prediction=pred, notes=tuple(notes), robust=robust,
-                            slips=tuple(slips), calibration_offsets=tuple(offsets))
+                            slips=tuple(found.slips), calibration_offsets=tuple(found.offsets))
 
 
 def _run_note(name: str, err: float, off: float, ps: PathSlips) -> str:
