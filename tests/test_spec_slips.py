@@ -149,3 +149,19 @@ def test_open_loop_stick_slip_shows_on_every_path_and_dissipates_more_than_smoot
     # the mean friction v ln v is convex: a mean velocity v* dissipates at least F_f(v*) a per site
     # in the friction (the lattice force does no net work over whole sites); the slips dissipate more
     assert min(ps.dissipation_per_site) > ps.dissipation_smooth
+
+
+def test_the_lattice_potential_is_taken_out_of_a_window_of_partial_sites():
+    """Sliding at v* against F_f + F_f2 sin(2 pi x/a + phi): F_f a per site over 2.4 sites too."""
+    t = np.arange(0, 307) * DT  # 9.6 sites of travel (32 outputs a site)
+    x0 = np.array([[0.0], [0.07]])
+    xs = x0 + V * t
+    f_f, f_2, phi = 11.0, 15.0, 0.4
+    fs = f_f + f_2 * np.sin(2 * np.pi * xs / A + phi)
+    window = (t[-1] * 3 / 4, t[-1])  # the last 2.4 sites
+    ps = path_slips(t, xs, fs, a=A, v_star=V, friction_at_v_star=f_f, window=window,
+                    lattice_force=f_2, phase=phi)
+    # the trapezoid integrates the sine to O((2 pi DT v*/a)^2 / 12) of its amplitude
+    assert ps.dissipation_per_site == pytest.approx((f_f * A,) * 2, rel=1e-3)
+    raw = path_slips(t, xs, fs, a=A, v_star=V, friction_at_v_star=f_f, window=window)
+    assert max(abs(e - f_f * A) for e in raw.dissipation_per_site) > 0.01  # without: 7x the tolerance

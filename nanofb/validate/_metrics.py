@@ -178,10 +178,12 @@ class PathSlips:
         over the outputs in the window (a slip shorter than one output interval lies inside some
         pair of intervals and counts whole).
     dissipation_per_site : tuple of float
-        Per path, ``a * sum_k (F_k + F_{k+1})/2 (x_{k+1} - x_k) / (x(t1) - x(t0))`` [nN nm]: the
-        work the cantilever does on the tip per lattice site (exact for a force linear in ``x``
-        within an output interval, as in a slip under a held ``u``); ``inf`` for a path that did
-        not advance.
+        Per path, ``a (W - L) / (x(t1) - x(t0))`` [nN nm] with ``W = sum_k (F_k + F_{k+1})/2
+        (x_{k+1} - x_k)`` the work the cantilever does on the tip (exact for a force linear in ``x``
+        within an output interval, as in a slip under a held ``u``) and ``L = F_f2 a/(2 pi)
+        (cos theta(t0) - cos theta(t1))``, ``theta = 2 pi x/a + Dphi``, the work stored in the lattice
+        potential (zero over whole sites): the energy dissipated per site travelled; ``inf`` for a
+        path that did not advance.
     dissipation_smooth : float
         ``F_f(v*) a`` [nN nm], ``F_f(v*) = F_f0 + F_f1 ln(v*/v_1)``: what smooth sliding at ``v*``
         dissipates per site (the lattice force does no work over a whole site).
@@ -236,6 +238,8 @@ def path_slips(
     friction_at_v_star: float,
     window: tuple[float, float],
     threshold: float = STICK_SLIP_THRESHOLD,
+    lattice_force: float = 0.0,
+    phase: float = 0.0,
 ) -> PathSlips:
     """The per-path criterion and slip measures of :class:`PathSlips` from trajectories.
 
@@ -255,6 +259,9 @@ def path_slips(
         Time window [s] (a validation's stationary window).
     threshold : float
         Multiple of ``v*`` a path's windowed velocity must exceed beyond its noise.
+    lattice_force, phase : float
+        ``F_f2`` [nN] and ``Dphi`` [rad] of the true plant's lattice force ``F_f2 sin(2 pi x/a + Dphi)``
+        (the lattice's stored work is taken out of the dissipation).
 
     Returns
     -------
@@ -286,6 +293,8 @@ def path_slips(
         jump = xw[:, j:] - xw[:, :-j] - v_star * (ts[j:] - ts[:-j])
         slips = np.maximum(slips, jump.max(axis=1))
     work = (0.5 * (fw[:, 1:] + fw[:, :-1]) * np.diff(xw, axis=1)).sum(axis=1)
+    theta0, theta1 = 2 * np.pi * xw[:, 0] / a + phase, 2 * np.pi * xw[:, -1] / a + phase
+    work -= lattice_force * a / (2 * np.pi) * (np.cos(theta0) - np.cos(theta1))
     travel = xw[:, -1] - xw[:, 0]
     with np.errstate(divide="ignore", invalid="ignore"):
         per_site = np.where(travel > 0, a * work / np.where(travel > 0, travel, 1.0), np.inf)
@@ -304,7 +313,7 @@ def path_slips_of(
 ) -> PathSlips:
     """:func:`path_slips` of a simulation result (paths that reached ``t_end``; default the second half).
 
-    ``a`` and ``F_f(v*)`` are the true plant's (``design.true_plant()``).
+    ``a``, ``F_f(v*)``, ``F_f2`` and ``Dphi`` are the true plant's (``design.true_plant()``).
     """
     if res.n_ok < 1:
         raise ValueError("no path reached t_end: per-path stick-slip criterion undefined")
@@ -314,8 +323,9 @@ def path_slips_of(
     p = design.true_plant()
     v_star = design.motion.v_star
     ff = p.F_f0 + p.F_f1 * math.log(v_star / p.v_1)
+    phase = design.uncertainty.Dphi if design.uncertainty is not None else 0.0
     return path_slips(t, _ok(res, "x"), _ok(res, "F_p"), a=p.a, v_star=v_star, friction_at_v_star=ff,
-                      window=window, threshold=threshold)
+                      window=window, threshold=threshold, lattice_force=p.F_f2, phase=phase)
 
 
 def linear_prediction(design: Design) -> dict[str, float]:
