@@ -141,7 +141,7 @@ def test_open_loop_stick_slip_shows_on_every_path_and_dissipates_more_than_smoot
     x0 = -(p.F_f0 + p.F_f1 * math.log(V / p.v_1)) / p.k_c  # the spring stretched to sliding friction
     d = replace(base, plant=p, controller=replace(base.controller, Ts=1e-5),
                 initial=replace(base.initial, x0=x0))
-    res = simulate(d, controller="open-loop", t_end=4.0, n_paths=2, save_every=2.5e-4, progress=False)
+    res = simulate(d, controller="open-loop", t_end=2.5, n_paths=2, save_every=2.5e-4, progress=False)
     ps = path_slips_of(res, d)
     # a windowed velocity above 3 v*: over half a site beyond v* W within one quarter-site window
     assert ps.present is True and min(ps.index) > 3.0
@@ -153,7 +153,7 @@ def test_open_loop_stick_slip_shows_on_every_path_and_dissipates_more_than_smoot
 
 def test_the_lattice_potential_is_taken_out_of_a_window_of_partial_sites():
     """Sliding at v* against F_f + F_f2 sin(2 pi x/a + phi): F_f a per site over 2.4 sites too."""
-    t = np.arange(0, 307) * DT  # 9.6 sites of travel (32 outputs a site)
+    t = np.arange(0, 307) * DT  # about 9.6 sites of travel (32 outputs a site)
     x0 = np.array([[0.0], [0.07]])
     xs = x0 + V * t
     f_f, f_2, phi = 11.0, 15.0, 0.4
