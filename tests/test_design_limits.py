@@ -89,11 +89,19 @@ def test_a_slow_controller_is_limited_by_Ts_min():
 
 def test_a_robust_spec_is_limited_by_the_box_and_the_scaled_box_passes():
     """A k_c mismatch multiplies the estimate's loop gain by about (Dk_c/k_c)(k_x/k_c): the paper's box
-    is too wide for the quiet plant's stiff designs; the box scaled by the computed factor is not."""
+    (10 % in k_c) is refused by the closed-form calibration limit before any screening; scaled to 0.9x
+    that limit, the sampled analysis judges its corners, and the box scaled by its factor passes."""
     from nanofb.design._limits import _scaled
 
     d = replace(PRESETS["weak-noise-quiet"], uncertainty=PRESETS["paper-uncertain"].uncertainty)
     r = spec_limits(d)
-    lim = next(lim for lim in r.limits if lim.limited_by == "uncertainty")
-    assert not r.feasible and 0 < lim.needed < 1
-    assert spec_limits(_scaled(d, 0.9 * lim.needed)).feasible
+    assert not r.feasible and r.best is None and [lim.limited_by for lim in r.limits] == ["Dk_c"]
+    need = r.limits[0].allowed
+    assert 0 < need < 0.1 and "needs |Dk_c|/k_c <= " in r.limits[0].text
+    d = _scaled(d, 0.9 * need / 0.1)
+    r = spec_limits(d)
+    if not r.feasible:
+        lim = next(lim for lim in r.limits if lim.limited_by == "uncertainty")
+        assert 0 < lim.needed < 1
+        d = _scaled(d, 0.9 * lim.needed)
+    assert spec_limits(d).feasible

@@ -65,7 +65,9 @@ def check_design(design: Design, *, margin: float = 10.0, travel: float | None =
         raise TypeError(f"check_design expects a Design, got {type(design).__name__}")
     margin = parse_margin(margin)
     travel = default_travel(design) if travel is None else parse_travel(travel)
-    values = design.values()
+    # the calibration conditions need the law's structure and the spec's mean-error limit
+    values = {**design.values(), "ff": float(design.controller.feedforward),
+              "mean_error_max": design.spec_or_default.mean_error_limit(design)}
     names = condition_names(uncertain=design.uncertainty is not None)
     if design.controller.estimator != "paper":
         names = tuple(n for n in names if n not in WINDOW_CONDITIONS)

@@ -20,8 +20,10 @@ import sympy as sp
 from .._params import to_si
 from ..symbolic import (
     GAIN_KEYS,
+    calibration_limits,
     condition_sides,
     first_order_stiffness,
+    lattice_residual_exprs,
     numeric_function,
     robust_condition_exprs,
     travel_worst_case,
@@ -77,6 +79,41 @@ def _kI_robust_exact(values: Mapping[str, float], travel: float) -> tuple[float,
     return float(values["k_I"]), travel_worst_case(ex["kI_star"], values, travel=travel).value, syms
 
 
+_CALIBRATION_SYMBOLS = frozenset({"k_c", "Dk_c", "F_f0", "F_f1", "F_f2", "v_1", "a", "v_star",
+                                  "k_x", "k_I", "Ts"})
+
+
+def _feedforward(values: Mapping[str, float]) -> bool:
+    """The law's feed-forward switch ``ff`` that ``check_design`` adds to the values (default on)."""
+    return bool(values.get("ff", 1.0))
+
+
+def _calibration_k_c(values: Mapping[str, float], travel: float) -> tuple[float, float, frozenset]:
+    lim = calibration_limits(values, feedforward=_feedforward(values), travel=travel)
+    return abs(values["Dk_c"]) / values["k_c"], lim.kc_rel, _CALIBRATION_SYMBOLS
+
+
+def _calibration_offset(values: Mapping[str, float], travel: float) -> tuple[float, float, frozenset]:
+    # worst sign: |delta| F with delta = Dk_c/(k_c (k_c + Dk_c)) largest at Dk_c = -|Dk_c|
+    kc, dk = values["k_c"], abs(values["Dk_c"])
+    F = abs(values["F_f0"] + values["F_f1"] * math.log(values["v_star"] / values["v_1"]))
+    offset = dk * F / (kc * (kc - dk)) if dk < kc else math.inf
+    limit = values.get("mean_error_max", values["a"] / 4.0)
+    return offset, limit, frozenset({"k_c", "Dk_c", "F_f0", "F_f1", "v_1", "v_star"})
+
+
+def _calibration_lattice(values: Mapping[str, float], travel: float) -> tuple[float, float, frozenset]:
+    a, F2, dF, da = values["a"], values["F_f2"], abs(values["DF_f2"]), abs(values["Da"])
+    stiff = values["k_c"] + values["k_x"]
+    syms = frozenset({"F_f2", "DF_f2", "a", "Da", "k_c", "k_x"})
+    if not _feedforward(values):  # Prandtl-Tomlinson on the stiffest true lattice
+        return 2 * math.pi * (F2 + dF) / (a - da) if da < a else math.inf, stiff, syms
+    drift = min(math.pi, 2 * math.pi * travel * (1 / (a - da) - 1 / a)) if da < a else math.pi
+    res = numeric_function(lattice_residual_exprs()["residual"])
+    worst = max(float(res({**values, "DF_f2": sgn * dF, "Da": -da, "drift": drift})) for sgn in (1.0, -1.0))
+    return worst, stiff, syms
+
+
 #: name, relation, internal unit, source, needs an uncertainty section, description
 _EXPR_CONDITIONS: tuple[tuple[str, str, str, str, bool, str], ...] = (
     ("filtering", "<<", "1/s", "Filtering condition", False,
@@ -128,16 +165,28 @@ def _specs() -> dict[str, _Spec]:
         "k_I below the exact Hurwitz bound minimized over the box, theta and the drift over the travel.",
         True, _kI_robust_exact,
     )
+    for name, unit, sides, desc in (
+        ("calibration_k_c", "1", _calibration_k_c,
+         "|Dk_c|/k_c below the largest calibration error of k_c the loop tolerates (monotonic estimate, "
+         "loop stiffness on the biased estimate, estimator loop through the measured force)."),
+        ("calibration_offset", "nm", _calibration_offset,
+         "The mean offset |Dk_c| F(v*)/(k_c k_c') that the k_c error puts into xhat below mean_error_max."),
+        ("calibration_lattice", "nN/nm", _calibration_lattice,
+         "The lattice stiffness the feed-forward leaves (DF_f2, and Da's phase drift over the travel), "
+         "or without it the true lattice's, below k_c + k_x."),
+    ):
+        out[name] = _Spec(name, "<", unit, _DOC + "calibration-limits", desc, True, sides)
     return out
 
 
-#: Condition names in evaluation order (the last six need an uncertainty section).
+#: Condition names in evaluation order (the last nine need an uncertainty section).
 CONDITIONS: tuple[str, ...] = (
     "filtering", "weak_noise_position", "weak_noise_velocity", "kI_nominal",
     "weak_noise_position_kI", "estimator_loop_well_posed", "filter_dc_gain", "filter_lattice_tracking",
     "measurement_noise", "sampled_lattice_feedforward",
     "uncertainty_delta_x", "uncertainty_F_f1", "kI_robust",
     "uncertainty_delta_x_exact", "kI_robust_exact", "lattice_mismatch_travel",
+    "calibration_k_c", "calibration_offset", "calibration_lattice",
 )
 
 

@@ -15,6 +15,12 @@ for the best candidate of the search box every failing item is traced to what li
   ``Ts <= 0.1 F_f1 / ((2 pi F_f2/a + k_c) v*)`` in closed form (true plant).
 * a robust spec met on the nominal plant but not at a corner of the box: the uncertainty box; the
   largest scale ``s`` of the box (all offsets times ``s``) that the best candidate survives, by bisection.
+* the calibration of ``k_c`` (before any screening, in closed form,
+  :func:`nanofb.symbolic.calibration_limits`): the estimate carries ``Dk_c/k_c`` times the spring's
+  deflection. When the box's ``|Dk_c|/k_c`` exceeds the limit of every loop structure of the search
+  box (feed-forward on/off, each ``k_x`` of the grid, integral action), nothing is screened or
+  simulated: the report names the needed calibration, ``needs |Dk_c|/k_c <= X %``, and the
+  structure that tolerates most.
 """
 
 from __future__ import annotations
@@ -24,14 +30,27 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from .._params import Design, Spec, Uncertainty
+from ..symbolic import calibration_limits
 from ..validate import box_corners
-from ._screen import Candidate, Prediction, SearchBox, candidates, predict, round_sig, search_box, slip_index
+from ._screen import (
+    INTEGRAL_RATES,
+    Candidate,
+    Prediction,
+    SearchBox,
+    candidates,
+    predict,
+    round_sig,
+    search_box,
+    slip_index,
+)
 
-__all__ = ["Limit", "LimitReport", "spec_limits", "screen"]
+__all__ = ["Limit", "LimitReport", "spec_limits", "screen", "calibration_limit", "SCAN_SITES"]
 
 #: Coarse grid of the limit analysis (the design search refines around its best).
 _COARSE_TS = (1.0, 10.0, 100.0)
 _COARSE_KX = (1.0, 10.0, 100.0, 1000.0, 1e4, 1e5)
+#: Lattice sites of the scan the lattice-constant limit is judged over (the issue's default scan).
+SCAN_SITES = 20
 
 
 @dataclass(frozen=True)
@@ -165,6 +184,43 @@ def _robust_best(design: Design, nominal: Design, spec: Spec,
     return best, worst
 
 
+def calibration_limit(design: Design, spec: Spec, box: SearchBox) -> Limit | None:
+    """The ``k_c`` calibration limit when the box's ``|Dk_c|/k_c`` exceeds it for every loop structure.
+
+    Each structure of the search box (feed-forward on/off, each ``k_x`` of its grid with integral
+    action at the slower slow-pole rate and the fastest ``Ts``) is judged by
+    :func:`nanofb.symbolic.calibration_limits` (static, loop stiffness, estimator loop, and the offset
+    against ``mean_error_max``); ``None`` when one of them tolerates the box, or without ``Dk_c``.
+    """
+    u = design.uncertainty
+    if u is None or u.Dk_c == 0:
+        return None
+    p = design.plant
+    have = abs(u.Dk_c) / p.k_c
+    travel = SCAN_SITES * p.a
+    best: tuple[float, str, Any] | None = None
+    kxs = sorted({c.k_x for c in candidates(design, box)})
+    for ff in box.feedforward:
+        for kx in kxs:
+            vals = {**design.nominal().values(), "k_x": kx, "k_I": INTEGRAL_RATES[0] * (p.k_c + kx),
+                    "Ts": min(box.Ts)}
+            lim = calibration_limits(vals, feedforward=ff, travel=travel,
+                                     mean_error_max=spec.mean_error_limit(design))
+            label = f"feed-forward {'on' if ff else 'off'}, k_x = {kx:.4g} N/m"
+            if best is None or lim.kc_rel > best[0]:
+                best = (lim.kc_rel, label, lim)
+    if best is None or have < best[0]:
+        return None
+    need, label, lim = best
+    parts = ", ".join(f"{k.replace('_', ' ')} {100 * v:.3g} %" for k, v in lim.kc_by.items())
+    offset = have * lim.offset_per_eps
+    text = (f"k_c calibration: |Dk_c|/k_c = {100 * have:.3g} % exceeds what any loop of the search box "
+            f"tolerates: needs |Dk_c|/k_c <= {100 * need:.3g} % (most tolerant: {label}; its limits: "
+            f"{parts}); the k_c error alone offsets the tip by {offset:.3g} nm against mean_error_max "
+            f"{spec.mean_error_limit(design):.3g} nm: calibrate k_c to {100 * need:.2g} %")
+    return Limit("calibration", have, need, "1", "Dk_c", need * p.k_c, "N/m", text)
+
+
 def spec_limits(design: Design, spec: Spec | None = None) -> LimitReport:
     """Predict whether the spec can be met in the search box, and what limits it when not.
 
@@ -191,6 +247,9 @@ def spec_limits(design: Design, spec: Spec | None = None) -> LimitReport:
     spec = spec or design.spec_or_default
     nominal = design.nominal()
     box = search_box(design, spec)
+    calib = calibration_limit(design, spec, box) if spec.is_robust(design) else None
+    if calib is not None:  # ruled out in closed form: nothing to screen
+        return LimitReport(feasible=False, limits=(calib,), best=None, score=math.inf, box=box)
     preds = screen(nominal, spec, box)
     best = preds[0]
     score = best.score(spec, nominal)

@@ -70,7 +70,9 @@ class DesignSearch:
         lines = [f"nanofb design --validate: {'VALIDATED' if self.validated else 'NOT validated'}",
                  f"estimator {c.estimator}, feed-forward {'on' if c.feedforward else 'off'}, "
                  f"k_x = {c.k_x:.6g} N/m, k_I = {c.k_I:.6g} N/(m*s), Ts = {c.sample_period:.6g} s",
-                 self.validation.summary_line() if self.validation else "not simulated (see tried)", ""]
+                 self.validation.summary_line() if self.validation else
+                 ("not simulated (see tried)" if self.tried else
+                  "not simulated: the analysis rules the design out (see limit)"), ""]
         if self.validation is not None:
             lines += self.validation.check.table().splitlines()
         lines += [f"edge of the search box: {e}" for e in self.edges]
@@ -173,6 +175,10 @@ def design_validate(design: Design, *, spec: Spec | None = None, seed: int = 0, 
     say = _say(progress)
     say("screening the search box by the sampled-loop analysis ...")
     limits = spec_limits(design, spec)
+    if limits.best is None:  # ruled out in closed form (the calibration limit): nothing to simulate
+        say("NOT validated: " + "; ".join(limits.lines()))
+        return DesignSearch(validated=False, design=replace(design, spec=spec), validation=None,
+                            limits=limits)
     preds = _refine(design.nominal(), spec, limits.box, list(limits.predictions))
     if spec.is_robust(design) and limits.feasible:  # the candidate the corners were checked for first
         preds = sorted(preds, key=lambda p: p.candidate != limits.best)

@@ -15,6 +15,10 @@ from ._cache import canonical_form as canonical_form
 from ._cache import clear_cache as clear_cache
 from ._cache import disk_cached as disk_cached
 from ._cache import source_fingerprint as source_fingerprint
+from ._calibration import CalibrationLimits as CalibrationLimits
+from ._calibration import calibration_exprs as calibration_exprs
+from ._calibration import calibration_limits as calibration_limits
+from ._calibration import lattice_residual_exprs as lattice_residual_exprs
 from ._conditions import TRAVEL as TRAVEL
 from ._conditions import condition_sides as condition_sides
 from ._conditions import robust_condition_exprs as robust_condition_exprs
