@@ -105,10 +105,14 @@ def _calibration_offset(values: Mapping[str, float], travel: float) -> tuple[flo
 def _calibration_lattice(values: Mapping[str, float], travel: float) -> tuple[float, float, frozenset]:
     a, F2, dF, da = values["a"], values["F_f2"], abs(values["DF_f2"]), abs(values["Da"])
     stiff = values["k_c"] + values["k_x"]
-    syms = frozenset({"F_f2", "DF_f2", "a", "Da", "k_c", "k_x"})
+    syms = frozenset({"F_f2", "DF_f2", "a", "Da", "k_c", "Dk_c", "k_x", "F_f0", "F_f1", "v_1", "v_star"})
     if not _feedforward(values):  # Prandtl-Tomlinson on the stiffest true lattice
         return 2 * math.pi * (F2 + dF) / (a - da) if da < a else math.inf, stiff, syms
-    drift = min(math.pi, 2 * math.pi * travel * (1 / (a - da) - 1 / a)) if da < a else math.pi
+    # the Da drift over the travel plus the k_c error's turn of the feed-forward phase, 2 pi |delta| F/a
+    kc, dk = values["k_c"], abs(values["Dk_c"])
+    F = abs(values["F_f0"] + values["F_f1"] * math.log(values["v_star"] / values["v_1"]))
+    turn = 2 * math.pi * dk * F / (kc * (kc - dk) * a) if dk < kc else math.pi
+    drift = min(math.pi, 2 * math.pi * travel * (1 / (a - da) - 1 / a) + turn) if da < a else math.pi
     res = numeric_function(lattice_residual_exprs()["residual"])
     worst = max(float(res({**values, "DF_f2": sgn * dF, "Da": -da, "drift": drift})) for sgn in (1.0, -1.0))
     return worst, stiff, syms
@@ -172,8 +176,8 @@ def _specs() -> dict[str, _Spec]:
         ("calibration_offset", "nm", _calibration_offset,
          "The mean offset |Dk_c| F(v*)/(k_c k_c') that the k_c error puts into xhat below mean_error_max."),
         ("calibration_lattice", "nN/nm", _calibration_lattice,
-         "The lattice stiffness the feed-forward leaves (DF_f2, and Da's phase drift over the travel), "
-         "or without it the true lattice's, below k_c + k_x."),
+         "The lattice stiffness the feed-forward leaves (DF_f2, Da's phase drift over the travel and the "
+         "k_c offset's phase turn), or without it the true lattice's, below k_c + k_x."),
     ):
         out[name] = _Spec(name, "<", unit, _DOC + "calibration-limits", desc, True, sides)
     return out

@@ -20,7 +20,9 @@ whatever the controller (:func:`calibration_exprs`, ``"offset"``). Three things 
   inside the unit circle;
 
 plus the **offset** ``delta F`` that no loop acting on ``xhat`` can remove, judged against the spec's
-``mean_error_max``. With the feed-forward on, the lattice force the law cancels drifts in phase by
+``mean_error_max``; with the feed-forward on, the same offset turns the law's lattice phase
+``2 pi xhat/a`` behind the plant's by ``2 pi delta F/a`` (**feed-forward phase**). Likewise
+the lattice force the law cancels drifts in phase by the lattice force the law cancels drifts in phase by
 ``2 pi L |1/(a + Da) - 1/a|`` over a travel ``L`` and differs in amplitude by ``DF_f2``: the residual
 stiffness ``|K' exp(i Delta) - K|`` (``K = 2 pi F_f2/a``) must stay below the loop's ``k_c + k_x``
 (:func:`lattice_residual_exprs`). Without it the law has no lattice model: only the
@@ -83,7 +85,9 @@ def calibration_exprs() -> dict[str, sp.Expr]:
         ``"loop_gain"``: the gain ``d xhat/du`` times ``g/k_c`` of the estimator/law loop;
         ``"eps_slope"``, ``"eps_stiffness"``: the root in ``eps_kc`` of ``slope`` and ``stiffness``;
         ``"eps_loop"``, ``"eps_loop_minus"``: the roots of ``loop_gain = +1`` and ``-1``
-        (``eps = -k_c/g`` and ``k_c/g``).
+        (``eps = -k_c/g`` and ``k_c/g``); ``"ff_phase"``: the mean lag ``2 pi delta F/a`` of the
+        feed-forward's lattice phase behind the plant's; ``"eps_ff_phase"``, ``"eps_ff_phase_minus"``:
+        the roots of ``ff_phase = +drift`` and ``-drift``.
         Everything in ``eps_kc = Dk_c/k_c`` (``Dk_c`` eliminated).
     """
     k_c, F_f2, a = S["k_c"], S["F_f2"], S["a"]
@@ -104,6 +108,10 @@ def calibration_exprs() -> dict[str, sp.Expr]:
     stiffness = sp.simplify(k_true * (1 - du_dx) + 2 * sp.pi * F_f2 / a * PHASE_COS)
     loop_gain = sp.simplify(sp.diff(estimate, u) * g / k_c)
     eps_loop = [sp.simplify(sp.solve(sp.Eq(loop_gain, side), EPS)[0]) for side in (1, -1)]
+    # the feed-forward sin(2 pi xhat/a) lags the plant's lattice by the mean of 2 pi (x - xhat)/a
+    mean_offset = offset.subs(lattice, 0)
+    ff_phase = sp.simplify(-2 * sp.pi * mean_offset / a)
+    eps_ff = [solve_linear(ff_phase - side * DRIFT, EPS) for side in (1, -1)]
     return {
         "offset": offset,
         "slope": slope,
@@ -113,6 +121,9 @@ def calibration_exprs() -> dict[str, sp.Expr]:
         "eps_stiffness": solve_linear(stiffness, EPS),
         "eps_loop": eps_loop[0],
         "eps_loop_minus": eps_loop[1],
+        "ff_phase": ff_phase.subs(x, 0),
+        "eps_ff_phase": eps_ff[0].subs(x, 0),
+        "eps_ff_phase_minus": eps_ff[1].subs(x, 0),
     }
 
 
@@ -163,8 +174,9 @@ class CalibrationLimits:
         ``Dk_c/k_c`` must lie in ``(-kc_low, kc_high)``.
     kc_binding : str
         Which limit gives the tighter side: ``"static"`` (monotonic estimate), ``"stiffness"``
-        (the proportional loop on the biased estimate), ``"estimator_loop"`` (sample to sample) or
-        ``"offset"`` (the mean error the calibration leaves).
+        (the proportional loop on the biased estimate), ``"estimator_loop"`` (sample to sample),
+        ``"feedforward_phase"`` (the offset turns the feed-forward's lattice phase until its residual
+        stiffness reaches ``k_c + k_x``) or ``"offset"`` (the mean error the calibration leaves).
     kc_by : dict
         Each limit alone: name -> symmetric ``|Dk_c|/k_c`` bound.
     offset_per_eps : float
@@ -237,6 +249,13 @@ def calibration_limits(values: Mapping[str, float], *, feedforward: bool, travel
         eps_loop = numeric_function([ex["eps_loop"], ex["eps_loop_minus"]])({**common, "kappa_loop": kappa_s})
     by["estimator_loop"] = _eps_interval(eps_loop)
     F = v["F_f0"] + v["F_f1"] * math.log(v["v_star"] / v["v_1"])
+    lat = lattice_residual_exprs()
+    if feedforward and v["F_f2"] > 0 and F != 0:
+        # the offset turns the feed-forward's phase: its residual lattice stiffness below k_c + k_x
+        drift = float(numeric_function(lat["drift_max"])(v))
+        roots = numeric_function([ex["eps_ff_phase"], ex["eps_ff_phase_minus"]])({**v, "drift": drift,
+                                                                                    "F_mean": F})
+        by["feedforward_phase"] = _eps_interval(roots)
     per_eps = abs(F) / v["k_c"]
     if mean_error_max is not None and per_eps > 0:
         # |delta| F = |eps| F/(k_c (1 + eps)) <= mean_error_max, both signs
@@ -245,7 +264,6 @@ def calibration_limits(values: Mapping[str, float], *, feedforward: bool, travel
     low = min(lo for lo, _ in by.values())
     high = min(hi for _, hi in by.values())
     binding = min(by, key=lambda k: min(by[k]))
-    lat = lattice_residual_exprs()
     stiff = v["k_c"] + v["k_x"]
     K = 2 * math.pi * v["F_f2"] / v["a"]
     if feedforward:
