@@ -21,6 +21,7 @@ PACKAGE = ROOT / "nanofb"
 #: The layers, bottom up. Entries are module or package names; ``(reserved)`` ones do not
 #: exist yet (packages other work adds): they are placed so that they can land without a change.
 LAYERS: tuple[tuple[str, ...], ...] = (
+    ("nanofb._schema",),  # the design keys' schema (stdlib only), read by _params and every table of keys
     ("nanofb._version", "nanofb._params", "nanofb._io"),
     ("nanofb._config", "nanofb._ranges"),
     ("nanofb._quantity",),
@@ -29,6 +30,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("nanofb.symbolic", "nanofb.plot"),
     ("nanofb.estimators",),  # (reserved) causal estimators: above _params, below sim and analysis
     ("nanofb.sim",),
+    ("nanofb.export",),  # the sampled controller as JSON, C, python-control: above sim, below cli
     ("nanofb.check",),
     ("nanofb.analysis",),
     ("nanofb.validate",),
@@ -44,7 +46,8 @@ RESERVED = {"nanofb.estimators", "nanofb.sweep", "nanofb.design"}
 #: Internal imports allowed inside functions, by importing package (with the reason they are lazy).
 LAZY_INTERNAL = {
     # numba, for --help
-    "nanofb.cli": ("nanofb.sim", "nanofb.validate", "nanofb.report", "nanofb.sweep", "nanofb.design"),
+    "nanofb.cli": ("nanofb.sim", "nanofb.validate", "nanofb.report", "nanofb.sweep", "nanofb.design",
+                   "nanofb.export"),
     # the Dask module needs the optional extra dask[distributed]: imported only with a scheduler
     "nanofb.sim": ("nanofb.sim._dask",),
     "nanofb.sweep": ("nanofb.sim._dask",),
