@@ -299,7 +299,7 @@ def design_to_toml(design: Design, comment: str | None = None) -> str:
         "initial": design.initial,
         "spec": design.spec,
     }
-    defaults = {"controller": {"estimator": "paper", "feedforward": True}}
+    defaults = {"controller": {"estimator": "paper", "feedforward": True}, "plant": {"friction": "smooth"}}
     for sec, obj in sections.items():
         if obj is None:
             continue

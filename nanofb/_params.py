@@ -25,6 +25,7 @@ __all__ = [
     "DESIGN_ESTIMATORS",
     "Spec",
     "STICK_SLIP_CHOICES",
+    "FRICTION_CHOICES",
     "Uncertainty",
     "Initial",
     "Design",
@@ -207,6 +208,10 @@ def _check(obj: Any, section: str) -> None:
         object.__setattr__(obj, f.name, float(value))
 
 
+#: Friction laws a design may name (``[plant] friction``; the simulator's ``FRICTION_LAWS``).
+FRICTION_CHOICES: tuple[str, ...] = _schema.key("friction").choices
+
+
 @dataclass(frozen=True)
 class Plant:
     """AFM tip on a lattice: the paper's ``Dynamical equations of the sample``.
@@ -229,6 +234,10 @@ class Plant:
         Thermal noise strength [nN**2 s], ``E xi(t) xi(t') = D_xi delta(t-t')``.
     D_eta : float
         Force measurement noise strength [nN**2 s] (the paper gives no value).
+    friction : str
+        The friction law the simulator applies to the instantaneous velocity (``smooth``, the
+        default; ``paper``; ``linear``, the law linearized at ``v*``): :data:`FRICTION_CHOICES`.
+        Which law a verdict belongs to is part of the verdict (docs/design.md).
     """
 
     k_c: float
@@ -240,9 +249,13 @@ class Plant:
     a: float
     D_xi: float
     D_eta: float
+    friction: str = "smooth"
 
     def __post_init__(self) -> None:
         _check(self, "plant")
+        if not isinstance(self.friction, str) or self.friction not in FRICTION_CHOICES:
+            raise DesignError("plant.friction", f"must be one of {', '.join(FRICTION_CHOICES)}, "
+                              f"got {self.friction!r}")
 
 
 @dataclass(frozen=True)
@@ -535,7 +548,7 @@ class Design:
     def values(self) -> dict[str, float]:
         """All parameters by name (internal units), uncertainties zero if absent."""
         out: dict[str, float] = {}
-        out.update(asdict(self.plant))
+        out.update({k: v for k, v in asdict(self.plant).items() if k != "friction"})
         out.update(asdict(self.motion))
         out.update(self.controller.gains())
         out["Ts"] = self.controller.sample_period

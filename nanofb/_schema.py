@@ -278,6 +278,9 @@ _PLANT: tuple[Key, ...] = (
     Key("plant", "a", "lattice constant", "nm", "nm", "length", (1e-3, 1e3), "positive"),
     _noise("D_xi", "thermal noise strength, E xi(t) xi(t') = D_xi delta(t - t')"),
     _noise("D_eta", "force measurement noise strength (the paper gives none)"),
+    Key("plant", "friction", "friction law of the instantaneous velocity: smooth (the log law regularized "
+        "at v = 0), paper (the log law, v > 0), linear (the log law linearized at v*)", kind="choice",
+        choices=("smooth", "paper", "linear")),
 )
 #: Plant parameters the ``[uncertainty]`` section offsets (``D<name>``, true = nominal + offset).
 PERTURBED_KEYS: tuple[str, ...] = ("k_c", "F_f0", "F_f1", "F_f2", "v_1", "a")

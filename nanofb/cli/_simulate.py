@@ -74,7 +74,7 @@ def register(subparsers) -> None:
                    help="controller period [s] (default: the design's controller.Ts, else T/100)")
     p.add_argument("--save-every", type=_positive(float), default=None, help="output interval [s]")
     p.add_argument("--model", default="inertial", help=_RegistryHelp(known, "MODELS"))
-    p.add_argument("--friction", default="smooth",
+    p.add_argument("--friction", default=None,
                    help=_RegistryHelp(known, "FRICTION_LAWS"))
     p.add_argument("--scheme", default="exponential",
                    help=_RegistryHelp(known, "SCHEMES"))
@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     choices = ((args.controller, CONTROLLERS, "--controller"), (args.model, MODELS, "--model"),
                (args.friction, FRICTION_LAWS, "--friction"), (args.scheme, SCHEMES, "--scheme"))
     for name, reg, flag in choices:
-        if name not in reg:
+        if name is not None and name not in reg:  # --friction: default the design's
             raise UsageError(f"{flag}: unknown {name!r}; known: {', '.join(reg)}")
     if args.window is not None and not args.window[0] < args.window[1]:
         raise UsageError(f"--window: T0 < T1 required, got {args.window[0]:g} {args.window[1]:g}")

@@ -51,7 +51,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=_seed, default=0, help="seed, the same for every cell (default 0)")
     p.add_argument("--dt", type=_positive(float), default=None, help="base step [s] (default: automatic)")
     p.add_argument("--model", default="inertial", help="inertial or overdamped")
-    p.add_argument("--friction", default="smooth", help="smooth, paper or linear")
+    p.add_argument("--friction", default=None,
+                   help="smooth, paper or linear (default the design's [plant] friction)")
     p.add_argument("--scheme", default="exponential", help="exponential, euler or implicit")
     p.add_argument("--window", type=float, nargs=2, metavar=("T0", "T1"), default=None,
                    help="stationary window [s] of the metrics (default: second half)")

@@ -136,10 +136,13 @@ def _needed_noise(preds: list[Prediction], spec: Spec, design: Design, key: str)
         r = p.ratios(spec, design)
         if not p.stable or max(r.get("stick_slip", 0.0), r["hold"]) >= 1.0:
             continue
+        velocity = p.friction != "linear"  # the velocity item applies (see Prediction.ratios)
         if key == "D_eta":
-            allow = min((L**2 - p.D_xi * p.p_xi) / p.p_eta, (vmax**2 - p.D_xi * p.pv_xi) / p.pv_eta)
+            allow = (L**2 - p.D_xi * p.p_xi) / p.p_eta
+            if velocity:
+                allow = min(allow, (vmax**2 - p.D_xi * p.pv_xi) / p.pv_eta)
         else:
-            allow = min(L**2 / p.p_xi, vmax**2 / p.pv_xi)
+            allow = min(L**2 / p.p_xi, vmax**2 / p.pv_xi) if velocity else L**2 / p.p_xi
         best = max(best, allow)
     return best
 

@@ -16,6 +16,10 @@ Each candidate (estimator, feed-forward, ``Ts``, ``k_x``, ``k_I``) is analysed w
   follow it: ``3 sigma_v / v*`` (the velocity noise keeps the tip moving forward: the friction law
   is linear about ``v*``; at ``sigma_v ~ v*/3`` noise stops the tip: noise-driven stick-slip) and
   ``hold_ratio / 0.1`` (the held command's force error within one sample, ``sampled_lattice_feedforward``).
+  The velocity item judges what the simulation will judge: it applies only where the friction law is
+  nonlinear over the velocities the noise visits (``[plant] friction = "smooth"`` or ``"paper"``).
+  Under ``"linear"`` the friction is linear at every velocity, the linearization is exact in ``v``,
+  and the candidate goes to simulation whatever ``sigma_v``.
 
 The score of a candidate is its worst ratio over the spec items (``sigma_x / sigma_x_max``,
 ``index / threshold``, the validity ratios); ``inf`` when unstable or without an orbit.
@@ -117,6 +121,7 @@ class Prediction:
     orbit_ok: bool
     hold_ratio: float
     v_star: float
+    friction: str = "smooth"
 
     @property
     def stable(self) -> bool:
@@ -140,8 +145,9 @@ class Prediction:
         if not self.stable:
             return {"stable": math.inf}
         out = {"sigma_x": self.sigma_x(**noise) / spec.sigma_x_limit(design),
-               "velocity_noise": 3.0 * self.sigma_v(**noise) / self.v_star,
                "hold": self.hold_ratio / 0.1}
+        if self.friction != "linear":  # the velocity item: only where friction is nonlinear in v
+            out["velocity_noise"] = 3.0 * self.sigma_v(**noise) / self.v_star
         if spec.stick_slip == "forbid":
             out["stick_slip"] = self.slip_index / spec.stick_slip_threshold
         return out
@@ -174,7 +180,7 @@ def predict(design: Design, cand: Candidate) -> Prediction:
     index, ok = slip_index(d, cand.feedforward, cand.k_x)
     return Prediction(candidate=cand, rho=rho, p_xi=px, p_eta=pe, pv_xi=pvx, pv_eta=pve, D_xi=p.D_xi,
                       D_eta=p.D_eta, slip_index=index, orbit_ok=ok, hold_ratio=hold,
-                      v_star=design.motion.v_star)
+                      v_star=design.motion.v_star, friction=p.friction)
 
 
 def _unit_cov(d: Design, cand: Candidate, params: dict[str, Any], *,

@@ -108,7 +108,7 @@ def simulate(
     seed: int = 0,
     dt: float | None = None,
     model: str = "inertial",
-    friction: str = "smooth",
+    friction: str | None = None,
     save_every: float | None = None,
     Ts: float | None = None,
     progress: bool = True,
@@ -151,8 +151,9 @@ def simulate(
         ``Ts/10`` unless the noise makes the tip hot).
     model : str
         ``inertial`` or ``overdamped``.
-    friction : str
-        A key of :data:`FRICTION_LAWS` (``smooth``, ``paper``, ``linear``).
+    friction : str or None
+        A key of :data:`FRICTION_LAWS` (``smooth``, ``paper``, ``linear``); default the design's
+        ``[plant] friction`` (``smooth`` unless the file names another).
     save_every : float or None
         Output interval [s], a multiple of ``Ts``; default about 1000 outputs.
     Ts : float or None
@@ -203,6 +204,8 @@ def simulate(
         raise TypeError(f"design must be a Design, got {type(design).__name__}")
     if controller is None:
         controller = design_controller(**design.controller.choice())
+    if friction is None:
+        friction = design.plant.friction
     if scheduler is not None:  # every other parameter of this call goes unchanged to each chunk
         options = {k: v for k, v in locals().items() if k not in ("design", "scheduler", "chunk_paths")}
         from ._dask import simulate_distributed  # Dask is optional and heavy: only when asked for

@@ -154,7 +154,7 @@ def sweep(
         raise DesignError("y", f"{axes[1].key} sets the same parameter as x ({axes[0].key})")
     name = _controller_name(controller)
     for key, reg in (("model", MODELS), ("friction", FRICTION_LAWS), ("scheme", SCHEMES)):
-        if key in options and options[key] not in reg:
+        if options.get(key) is not None and options[key] not in reg:
             raise DesignError(key, f"unknown {key} {options[key]!r}; known: {', '.join(reg)}")
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**63:
         raise DesignError("seed", f"must be an integer in [0, 2**63), got {seed!r}")

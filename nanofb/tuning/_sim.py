@@ -95,7 +95,7 @@ def short_sim(
     offset: float | None = None,
     Ts: float | None = None,
     dt: float | None = None,
-    friction: str = "smooth",
+    friction: str | None = None,
     model: str = "inertial",
 ) -> ShortSim:
     """Short noise-free run of the nonlinear plant under the sampled-data controller.
@@ -118,7 +118,7 @@ def short_sim(
     Ts, dt : float, optional
         Controller period and base step [s] (simulator defaults ``T/100``, ``Ts/10``).
     friction, model : str, optional
-        Passed to :func:`nanofb.sim.simulate`.
+        Passed to :func:`nanofb.sim.simulate` (``friction`` default the design's ``[plant] friction``).
 
     Returns
     -------
