@@ -153,6 +153,25 @@ def _hot_tip_hint(design: Design, controller: str) -> str:
             "(k_x > k_c, nanofb.analysis.settled_loop_map)")
 
 
+def _friction_note(design: Design, failed: int, n_paths: int) -> str | None:
+    """Why paths diverge under a nonlinear friction law on a hot tip, in one line (or ``None``).
+
+    The log law (``smooth``/``paper``) applied to the instantaneous velocity of a thermal tip whose
+    velocity spread ``sigma_v = sqrt(D_xi v*/(2 F_f1 m))`` exceeds ``v*/3`` gives little damping at high
+    speed and a Coulomb-like reversal near ``v = 0``: the tip runs hot (docs/design.md).
+    """
+    p = design.plant
+    if not failed or p.friction == "linear":
+        return None
+    sigma_v = math.sqrt(p.D_xi * design.motion.v_star / (2.0 * p.F_f1 * p.m))
+    if 3.0 * sigma_v < design.motion.v_star:
+        return None
+    return (f"{failed} of {n_paths} paths diverged under the {p.friction!r} friction law: the thermal "
+            f"sigma_v = {sigma_v:.3g} nm/s > v*/3 = {design.motion.v_star / 3:.3g} nm/s visits velocities "
+            "where the log law is far from linear (a hot tip); friction = \"linear\" is the tip with "
+            "friction linear about v* (fluctuation-dissipation consistent)")
+
+
 def _cond(name, passed, lhs, rhs, unit, desc, relation="<") -> Condition:
     ratio = lhs / rhs if rhs not in (0, 0.0) else math.inf
     return Condition(
@@ -279,6 +298,9 @@ def validate_design(
         res = runner.run(d, entry)
         tag = "" if d is nominal else f"@{d.name.split('[', 1)[-1].rstrip(']')}"
         failed = res.ds.attrs["n_paths"] - res.n_ok
+        note = _friction_note(d, failed, int(res.ds.attrs["n_paths"])) if d is nominal else None
+        if note is not None:
+            notes.append(note)
         conds.append(
             _cond(
                 f"no_divergence{tag}",
