@@ -209,8 +209,11 @@ def _from_dict(doc: dict[str, Any], default_name: str) -> Design:
         if sec not in parsed:
             continue
         values = parsed[sec]
+        names = {f.name for f in fields(cls)}
         for base, alt, val in given[sec]:
             values[base.name] = alt.to_base(val, context)  # "0.1" squares to 0.01, not 0.010000000000000002
+            if alt.name in names:  # an alias the dataclass keeps as given (plant.temperature)
+                values[alt.name] = val
         required = [
             f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING
         ]
@@ -306,6 +309,8 @@ def design_to_toml(design: Design, comment: str | None = None) -> str:
         skip = defaults.get(sec, {})
         doc[sec] = {key: _fmt(value, key) for key, value in asdict(obj).items()
                     if value is not None and not (key in skip and skip[key] == value)}
+        if sec == "plant" and design.plant.temperature is not None:
+            del doc[sec]["D_xi"]  # it follows from the temperature
     head = [_comment_line(c) for c in comment.splitlines()] if comment else []
     text = "\n".join(head + [""] if head else []) + tomli_w.dumps(doc)
     back = loads_design(text, "<written design>")

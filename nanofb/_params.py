@@ -56,6 +56,7 @@ _SI: dict[str, tuple[str, float]] = {
     "nm**2/s**2": ("m**2/s**2", 1e-18),
     "nN/(nm*kg)": ("1/s**2", 1.0),
     "nN**2/s": ("N**2/s", 1e-18),
+    "K": ("K", 1.0),
 }
 SI_UNITS = {unit: si for unit, (si, _) in _SI.items()}
 
@@ -238,6 +239,13 @@ class Plant:
         The friction law the simulator applies to the instantaneous velocity (``smooth``, the
         default; ``paper``; ``linear``, the law linearized at ``v*``): :data:`FRICTION_CHOICES`.
         Which law a verdict belongs to is part of the verdict (docs/design.md).
+    temperature : float or None
+        Tip temperature [K], the alternative to ``D_xi`` (design file: ``temperature = "300 K"``,
+        which sets ``D_xi = 2 k_B T F_f1/v*``: fluctuation-dissipation with the friction linear about
+        ``v*``, the model's equivalent temperature); kept so that the file round-trips. A
+        :class:`Design` whose ``D_xi``, ``F_f1`` or ``v*`` no longer give that value drops the label
+        (``D_xi`` is what is simulated). Only with ``friction = "linear"``: the log law on a thermal
+        tip runs it hot, so no temperature describes it.
     """
 
     k_c: float
@@ -250,12 +258,22 @@ class Plant:
     D_xi: float
     D_eta: float
     friction: str = "smooth"
+    temperature: float | None = None
 
     def __post_init__(self) -> None:
         _check(self, "plant")
         if not isinstance(self.friction, str) or self.friction not in FRICTION_CHOICES:
             raise DesignError("plant.friction", f"must be one of {', '.join(FRICTION_CHOICES)}, "
                               f"got {self.friction!r}")
+        if self.temperature is not None:
+            T = as_internal(self.temperature, "K", "plant.temperature")
+            if isinstance(T, bool) or not isinstance(T, int | float) or not (math.isfinite(T) and T > 0):
+                raise DesignError("plant.temperature", f"must be a finite temperature > 0 K, got {T!r}")
+            if self.friction != "linear":
+                raise DesignError("plant.temperature", "needs friction = \"linear\" "
+                                  f"(got {self.friction!r}): the log law on a thermal tip runs it hot, "
+                                  "no temperature describes it; give D_xi instead")
+            object.__setattr__(self, "temperature", float(T))
 
 
 @dataclass(frozen=True)
@@ -510,6 +528,11 @@ class Design:
             raise DesignError("uncertainty", "expected Uncertainty or None")
         if self.spec is not None and not isinstance(self.spec, Spec):
             raise DesignError("spec", "expected Spec or None")
+        p = self.plant
+        if p.temperature is not None:  # the label holds only while D_xi is its fluctuation-dissipation value
+            D_xi = 2.0 * _schema.K_B * p.temperature * p.F_f1 / self.motion.v_star
+            if not math.isclose(D_xi, p.D_xi, rel_tol=1e-12):  # D_xi, F_f1 or v* changed since: D_xi rules
+                object.__setattr__(self, "plant", replace(p, temperature=None))
         if self.uncertainty is not None:
             for name in ("k_c", "F_f1", "F_f2", "v_1", "a"):
                 true = getattr(self.plant, name) + getattr(self.uncertainty, f"D{name}")
@@ -548,7 +571,7 @@ class Design:
     def values(self) -> dict[str, float]:
         """All parameters by name (internal units), uncertainties zero if absent."""
         out: dict[str, float] = {}
-        out.update({k: v for k, v in asdict(self.plant).items() if k != "friction"})
+        out.update({k: v for k, v in asdict(self.plant).items() if k not in ("friction", "temperature")})
         out.update(asdict(self.motion))
         out.update(self.controller.gains())
         out["Ts"] = self.controller.sample_period

@@ -160,7 +160,8 @@ def example_toml(design: Design, *, description: str | None = None) -> str:
     lines += ["", "[plant]"]
     lines += [f'{k} = "{_number(getattr(p, k))} {FILE_UNITS[k]}"'
               for k in ("k_c", "m", "F_f0", "F_f1", "F_f2", "v_1", "a")]
-    lines += [_noise_line("D_xi", p.D_xi), _noise_line("D_eta", p.D_eta)]
+    thermal = f'temperature = "{_number(p.temperature)} K"' if p.temperature is not None else None
+    lines += [thermal or _noise_line("D_xi", p.D_xi), _noise_line("D_eta", p.D_eta)]
     if p.friction != "smooth":
         lines.append(f"friction = {json.dumps(p.friction)}")
     lines += ["", "[motion]", f'v_star = "{_number(design.motion.v_star)} {FILE_UNITS["v_star"]}"']

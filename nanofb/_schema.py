@@ -235,11 +235,26 @@ _NOISE_ROOT = "nN*s**0.5"
 _PI2 = 2 * math.pi
 
 
-def _noise(name: str, meaning: str) -> Key:
+#: Boltzmann's constant in the internal units, nN nm/K (1.380649e-23 J/K exactly, 1 J = 1e18 nN nm).
+K_B = 1.380649e-5
+
+
+def _thermal(value: float, context: Mapping[str, float]) -> float:
+    """Fluctuation-dissipation at the sliding velocity: ``D_xi = 2 k_B T F'(v*)``, ``F' = F_f1/v*``."""
+    return 2.0 * K_B * value * context["F_f1"] / context["v_star"]
+
+
+def _noise(name: str, meaning: str, *extra: Alias) -> Key:
     root = Alias(f"sqrt_{name}", _NOISE_ROOT, _NOISE_ROOT, "force * time**0.5",
                  f"square root of {name}", _square)
     return Key("plant", name, meaning, "nN**2*s", "nN**2*s", "force**2 * time", (0.0, 1e6),
-               "nonnegative", aliases=(root,))
+               "nonnegative", aliases=(root, *extra))
+
+
+#: ``[plant] temperature``: the tip's temperature, D_xi by fluctuation-dissipation (linear friction only).
+TEMPERATURE = Alias("temperature", "K", "K", "temperature",
+                    "tip temperature: D_xi = 2 k_B T F_f1/v* (fluctuation-dissipation, friction linear "
+                    "about v*; needs friction = \"linear\")", _thermal, "positive", ("F_f1", "v_star"))
 
 
 def _gain(name: str, meaning: str, unit: str, file_unit: str, dimension: str, rng: tuple[float, float],
@@ -276,7 +291,7 @@ _PLANT: tuple[Key, ...] = (
         "nonnegative"),
     Key("plant", "v_1", "friction reference velocity", "nm/s", "nm/s", "velocity", (1e-9, 1e9), "positive"),
     Key("plant", "a", "lattice constant", "nm", "nm", "length", (1e-3, 1e3), "positive"),
-    _noise("D_xi", "thermal noise strength, E xi(t) xi(t') = D_xi delta(t - t')"),
+    _noise("D_xi", "thermal noise strength, E xi(t) xi(t') = D_xi delta(t - t')", TEMPERATURE),
     _noise("D_eta", "force measurement noise strength (the paper gives none)"),
     Key("plant", "friction", "friction law of the instantaneous velocity: smooth (the log law regularized "
         "at v = 0), paper (the log law, v > 0), linear (the log law linearized at v*)", kind="choice",

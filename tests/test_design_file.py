@@ -68,7 +68,7 @@ def test_unknown_key_and_section():
 
 def test_missing_key_and_section():
     assert "plant.a: missing key" in _err(GOOD.replace('a = "0.25 nm"\n', ""))
-    assert "plant.D_xi: missing key (or sqrt_D_xi)" in _err(
+    assert "plant.D_xi: missing key (or sqrt_D_xi or temperature)" in _err(
         GOOD.replace('sqrt_D_xi = "0.1 nN*s**0.5"\n', "")
     )
     text = GOOD.split("[controller]")[0]

@@ -48,8 +48,11 @@ FEEDBACK = PRESETS["paper-feedback"]
 
 # ------------------------------------------------------------------ the entries
 def test_every_dataclass_field_is_one_schema_key_and_back():
+    # an alias the dataclass also keeps as given (plant.temperature, for the round trip) is a field
+    kept = {a.name for k in schema.KEYS for a in k.aliases}
     for sec, cls in CLASSES.items():
-        assert [k.name for k in schema.keys_of(sec)] == [f.name for f in dataclasses.fields(cls)], sec
+        names = [f.name for f in dataclasses.fields(cls) if f.name not in kept]
+        assert [k.name for k in schema.keys_of(sec)] == names, sec
 
 
 @pytest.mark.parametrize("name", sorted(schema.FILE_UNITS))
@@ -124,7 +127,7 @@ def test_aliases_are_exclusive_and_square_the_decimal():
     both = text.replace('sqrt_D_xi = "0.1 nN*s**0.5"', 'sqrt_D_xi = "0.1 nN*s**0.5"\nD_xi = "0.01 nN**2*s"')
     with pytest.raises(DesignError, match="give either sqrt_D_xi or D_xi, not both"):
         loads_design(both)
-    with pytest.raises(DesignError, match=r"plant\.D_xi: missing key \(or sqrt_D_xi\)"):
+    with pytest.raises(DesignError, match=r"plant\.D_xi: missing key \(or sqrt_D_xi or temperature\)"):
         loads_design(text.replace('sqrt_D_xi = "0.1 nN*s**0.5"\n', ""))
     with pytest.raises(DesignError, match=r"plant\.sqrt_D_xi: must be >= 0"):
         loads_design(text.replace('sqrt_D_xi = "0.1', 'sqrt_D_xi = "-0.1'))
@@ -146,7 +149,7 @@ def test_an_alias_may_read_the_other_keys(monkeypatch):
     with pytest.raises(DesignError, match="give either probe or sqrt_D_xi, not both"):
         loads_design(text.replace('a = "0.25 nm"', 'a = "0.25 nm"\nprobe = "1 nN"'))
     table = schema.readme_table(tuple(k if e is d_xi else e for e in schema.KEYS))
-    assert "`D_xi` / `sqrt_D_xi` / `probe`" in table
+    assert "`D_xi` / `sqrt_D_xi` / `temperature` / `probe`" in table
 
 
 def test_malformed_entries_are_refused():

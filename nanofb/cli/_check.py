@@ -52,4 +52,9 @@ def run(args: argparse.Namespace) -> int:
         note = sampled_cost_note(design)
         if note:
             print(f"note: {note}")
+        p = design.plant
+        if p.temperature is not None:
+            print(f"note: temperature = {p.temperature:g} K gives D_xi = 2 k_B T F_f1/v* = "
+                  f"{p.D_xi:.4g} nN**2*s (fluctuation-dissipation at v*: the model's equivalent "
+                  "temperature for the friction linearized about v*)")
     return 0 if result.all_passed else 1
