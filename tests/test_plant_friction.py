@@ -50,6 +50,13 @@ def test_bad_friction_is_one_line_and_exit_2(tmp_path, capsys):
     assert len(err.splitlines()) == 1 and "plant.friction" in err and "Traceback" not in err
 
 
+def test_check_drops_the_velocity_condition_under_linear_friction():
+    from nanofb.check import check_design
+
+    assert "weak_noise_velocity" in check_design(QUIET).names()
+    assert "weak_noise_velocity" not in check_design(_with("linear")).names()
+
+
 def test_the_velocity_item_applies_only_to_a_nonlinear_law():
     """At the paper's noise sigma_v is the thermal 1.7e4 nm/s >> v*: the smooth law's item rejects
     the candidate; under linear friction the item is absent and sigma_x alone is judged."""

@@ -36,7 +36,8 @@ def check_design(design: Design, *, margin: float = 10.0, travel: float | None =
     design : Design
         The design; the uncertainty conditions are evaluated only if it has an
         uncertainty section, the window-filter ones (:data:`WINDOW_CONDITIONS`) only
-        for the ``paper`` estimator.
+        for the ``paper`` estimator, ``weak_noise_velocity`` (needed to linearize ``ln v``) only
+        where the friction law is nonlinear (``[plant] friction`` other than ``linear``).
     margin : float, optional
         How many times smaller the left side of a ``"<<"`` condition must be
         (>= 1, default 10).
@@ -71,6 +72,8 @@ def check_design(design: Design, *, margin: float = 10.0, travel: float | None =
     names = condition_names(uncertain=design.uncertainty is not None)
     if design.controller.estimator != "paper":
         names = tuple(n for n in names if n not in WINDOW_CONDITIONS)
+    if design.plant.friction == "linear":  # friction linear at every velocity: no ln v to linearize
+        names = tuple(n for n in names if n != "weak_noise_velocity")
     conditions = tuple(
         evaluate_condition(n, values, margin=margin, travel=float(travel)) for n in names
     )
