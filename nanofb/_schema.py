@@ -251,6 +251,26 @@ def _noise(name: str, meaning: str, *extra: Alias) -> Key:
                "nonnegative", aliases=(root, *extra))
 
 
+def _half_square(value: float, context: Mapping[str, float]) -> float:
+    """A one-sided force noise density (datasheet) as the two-sided strength: ``D_eta = ASD**2/2``."""
+    return value * value / 2.0
+
+
+def _deflection(value: float, context: Mapping[str, float]) -> float:
+    """A one-sided deflection noise density read as force through the plant's ``k_c``."""
+    force = context["k_c"] * value
+    return force * force / 2.0
+
+
+#: ``[plant] force_noise_asd``, ``deflection_noise_asd``: the sensor noise as a datasheet gives it.
+SENSOR_ASD = (
+    Alias("force_noise_asd", "nN*s**0.5", "nN/Hz**0.5", "force / frequency**0.5",
+          "one-sided force noise density of the sensor: D_eta = ASD**2/2", _half_square),
+    Alias("deflection_noise_asd", "nm*s**0.5", "nm/Hz**0.5", "length / frequency**0.5",
+          "one-sided deflection noise density: D_eta = (k_c ASD)**2/2", _deflection, "nonnegative",
+          ("k_c",)),
+)
+
 #: ``[plant] temperature``: the tip's temperature, D_xi by fluctuation-dissipation (linear friction only).
 TEMPERATURE = Alias("temperature", "K", "K", "temperature",
                     "tip temperature: D_xi = 2 k_B T F_f1/v* (fluctuation-dissipation, friction linear "
@@ -292,7 +312,7 @@ _PLANT: tuple[Key, ...] = (
     Key("plant", "v_1", "friction reference velocity", "nm/s", "nm/s", "velocity", (1e-9, 1e9), "positive"),
     Key("plant", "a", "lattice constant", "nm", "nm", "length", (1e-3, 1e3), "positive"),
     _noise("D_xi", "thermal noise strength, E xi(t) xi(t') = D_xi delta(t - t')", TEMPERATURE),
-    _noise("D_eta", "force measurement noise strength (the paper gives none)"),
+    _noise("D_eta", "force measurement noise strength (the paper gives none)", *SENSOR_ASD),
     Key("plant", "friction", "friction law of the instantaneous velocity: smooth (the log law regularized "
         "at v = 0), paper (the log law, v > 0), linear (the log law linearized at v*)", kind="choice",
         choices=("smooth", "paper", "linear")),

@@ -53,6 +53,11 @@ def run(args: argparse.Namespace) -> int:
         if note:
             print(f"note: {note}")
         p = design.plant
+        if p.D_eta > 0:  # the datasheet convention: one-sided density sqrt(2 D_eta)
+            asd = (2.0 * p.D_eta) ** 0.5
+            print(f"note: D_eta = {p.D_eta:.4g} nN**2*s (two-sided) is a one-sided sensor noise density of "
+                  f"{1e3 * asd:.4g} pN/Hz**0.5, or {1e6 * asd / p.k_c:.4g} fm/Hz**0.5 of deflection at "
+                  f"k_c = {p.k_c:g} N/m (D_eta = ASD**2/2)")
         if p.temperature is not None:
             print(f"note: temperature = {p.temperature:g} K gives D_xi = 2 k_B T F_f1/v* = "
                   f"{p.D_xi:.4g} nN**2*s (fluctuation-dissipation at v*: the model's equivalent "
