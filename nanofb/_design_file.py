@@ -211,6 +211,9 @@ def _from_dict(doc: dict[str, Any], default_name: str) -> Design:
         values = parsed[sec]
         names = {f.name for f in fields(cls)}
         for base, alt, val in given[sec]:
+            missing = [n for n in alt.needs if n not in context]
+            if missing:
+                raise DesignError(f"{sec}.{alt.name}", f"needs {', '.join(missing)} in the file")
             values[base.name] = alt.to_base(val, context)  # "0.1" squares to 0.01, not 0.010000000000000002
             if alt.name in names:  # an alias the dataclass keeps as given (plant.temperature)
                 values[alt.name] = val

@@ -20,13 +20,14 @@ import numpy as np
 
 from .._params import Design, DesignError, Uncertainty
 from .._presets import PRESETS
+from .._schema import FILE_UNITS
 from ..check import check_design
 from ..sim import CONTROLLERS, MIN_STATIONARY_PATHS
 from ._design_panel import DesignPanel
 from ._figure import new_figure, render_png, tuning_figure
 from ._html import check_table_html, error_html
 from ._poles import pole_map
-from ._region import RegionCache, RegionGrid
+from ._region_panel import RegionCache, RegionGrid
 from ._save import save_design
 from ._sim import noisy_ensemble, short_sim
 from ._state import SLIDERS, slider_bounds, tuning_state, uncertainty_values
@@ -38,8 +39,7 @@ __all__ = ["GainTuner", "ANALYSIS_PARTS", "guarded_callback"]
 ANALYSIS_PARTS = ("check", "poles", "region")
 #: Failures a panel reports in the status line instead of raising.
 _REPORTED = (DesignError, ValueError, ArithmeticError, np.linalg.LinAlgError)
-_UNITS = {"Dk_c": "N/m", "DF_f0": "nN", "DF_f1": "nN", "DF_f2": "nN", "Dv_1": "nm/s", "Da": "nm",
-          "Dphi": "rad"}
+_UNITS = FILE_UNITS  # the uncertainty box's units: the design file's (nanofb._schema)
 
 
 class GainTuner:
