@@ -65,7 +65,9 @@ def register(subparsers) -> None:
     )
     p.add_argument("design", help="design TOML file or preset:NAME")
     known = "{known} (default %(default)s)"
-    p.add_argument("--controller", default="paper", help=_RegistryHelp(known, "CONTROLLERS"))
+    p.add_argument("--controller", default=None,
+                   help=_RegistryHelp("{known} (default: the design's controller.estimator, with its "
+                                      "options; paper when the design chooses none)", "CONTROLLERS"))
     p.add_argument("--paths", type=_positive(int), default=20, help="number of paths (default 20)")
     p.add_argument("--t-end", type=_positive(float), default=20.0, help="duration [s] (default 20)")
     p.add_argument("--seed", type=_seed, default=0, help="seed (default 0)")
@@ -101,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     choices = ((args.controller, CONTROLLERS, "--controller"), (args.model, MODELS, "--model"),
                (args.friction, FRICTION_LAWS, "--friction"), (args.scheme, SCHEMES, "--scheme"))
     for name, reg, flag in choices:
-        if name not in reg:
+        if name is not None and name not in reg:
             raise UsageError(f"{flag}: unknown {name!r}; known: {', '.join(reg)}")
     if args.window is not None and not args.window[0] < args.window[1]:
         raise UsageError(f"--window: T0 < T1 required, got {args.window[0]:g} {args.window[1]:g}")

@@ -52,10 +52,12 @@ from ._result import MIN_STATIONARY_PATHS as MIN_STATIONARY_PATHS
 from ._result import REASONS as REASONS
 from ._result import SimPlot as SimPlot
 from ._result import SimResult as SimResult
+from ._settings import SimSettings as SimSettings
 
 __all__ = [
     "simulate",
     "simulation_cost",
+    "SimSettings",
     "check_cost",
     "RunCost",
     "caching_disabled",

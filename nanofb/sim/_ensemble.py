@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Callable
 from typing import Any
 
 import numba
@@ -13,13 +12,12 @@ import numpy as np
 
 from .._config import open_progress_bar, progress_enabled, threads
 from .._design_file import design_to_toml
-from .._params import Design, DesignError, as_internal, integer_ratio
+from .._params import Design, DesignError
 from ._closed_loop import DRIVERS, N_OUT, OUT_NAMES, run_compiled
 from ._controllers import Measurement, PaperEstimator, PythonController, SampledController, loop_unique
 from ._first_run import compile_note
 from ._friction import FRICTION_LAWS
-from ._integrators import MODELS, SCHEMES, StepControl
-from ._kcontrol import CompiledController
+from ._integrators import MODELS, SCHEMES
 from ._kernel import (
     IP_BASE,
     IP_FIRST,
@@ -35,10 +33,10 @@ from ._kernel import (
     advance_serial,
     workspace,
 )
-from ._preflight import WINDOW_CONTROLLERS, RunCost, RunGuard, check_cost, default_stride, run_cost
-from ._registry import CONTROLLERS, ControllerEntry, design_controller
+from ._preflight import RunCost, RunGuard, check_cost
 from ._result import SimResult, build_dataset
-from ._step_choice import choose_step, default_dt
+from ._settings import SimSettings
+from ._step_choice import default_dt
 from ._steps import (
     FP_A,
     FP_AVG,
@@ -69,26 +67,12 @@ from ._steps import (
     slaved_velocity,
 )
 
-__all__ = ["simulate", "default_dt", "simulation_cost"]
+__all__ = ["simulate", "default_dt", "simulation_cost", "SimSettings"]
 
 #: Base steps per kernel call above which paths are integrated in parallel (Python controllers).
 _PARALLEL_MIN_STEPS = 200
 #: Progress-bar updates per compiled run (the block size never changes the results).
 _BLOCKS = 100
-CONTROLLER_IMPLS = ("auto", "compiled", "python")
-
-
-def _multiple(value: float, unit: float, key: str, what: str) -> int:
-    k = integer_ratio(value, unit)
-    if k is None:
-        raise DesignError(key, f"{what} = {value:g} s must be a positive multiple of {unit:g} s")
-    return k
-
-
-def _pick(registry: dict, name, key: str):
-    if name not in registry:
-        raise DesignError(key, f"unknown {key} {name!r}; known: {', '.join(registry)}")
-    return registry[name]
 
 
 def _apply_threads() -> None:
@@ -98,28 +82,7 @@ def _apply_threads() -> None:
         numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
 
 
-def simulate(
-    design: Design,
-    *,
-    controller: str | ControllerEntry | CompiledController | Callable[..., PythonController] | None = None,
-    t_end: float = 20.0,
-    n_paths: int = 20,
-    seed: int = 0,
-    dt: float | None = None,
-    model: str = "inertial",
-    friction: str = "smooth",
-    save_every: float | None = None,
-    Ts: float | None = None,
-    progress: bool = True,
-    scheme: str = "exponential",
-    step: StepControl | None = None,
-    brownian_dt: float | None = None,
-    first_path: int = 0,
-    scheduler: Any = None,
-    chunk_paths: int | None = None,
-    controller_impl: str = "auto",
-    force: bool = False,
-) -> SimResult:
+def simulate(design: Design, settings: SimSettings | None = None, **keywords: Any) -> SimResult:
     """Simulate an ensemble of paths of the plant under a sampled-data controller.
 
     Parameters
@@ -127,6 +90,9 @@ def simulate(
     design : Design
         Plant (the true plant ``design.true_plant()`` is integrated), motion,
         controller gains, uncertainty and initial state.
+    settings : SimSettings or None
+        The run's settings, resolved for ``design`` (:meth:`SimSettings.resolve`); or ``None``
+        and the keywords below, from which ``simulate`` resolves them.
     controller : str, ControllerEntry, CompiledController, callable or None
         ``None`` (default): the design's own choice, ``controller.estimator``,
         ``controller.feedforward``, ... (:func:`design_controller`; ``paper`` unless the design
@@ -138,28 +104,28 @@ def simulate(
         ``f(design, *, Ts, n_paths) -> PythonController`` (the slow path: one return to
         Python per sample).
     t_end : float
-        Duration [s], a multiple of ``Ts``.
+        Duration [s], a multiple of ``Ts`` (default 20 s).
     n_paths : int
-        Number of independent paths.
+        Number of independent paths (default 20).
     seed : int
         Non-negative seed; with the same seed, root step and nodes every
         random number is the same whatever the thread count.
     dt : float or None
         Base step [s], ``Ts / n`` for an integer ``n``; default
-        :func:`default_dt` (:func:`~nanofb.sim._step_choice.choose_step`:
-        ``Ts/10`` unless the noise makes the tip hot).
+        :func:`~nanofb.sim._step_choice.choose_step` for this friction law, model, scheme and
+        step control (``Ts/10`` unless the noise makes the tip hot).
     model : str
-        ``inertial`` or ``overdamped``.
+        ``inertial`` (default) or ``overdamped``.
     friction : str
-        A key of :data:`FRICTION_LAWS` (``smooth``, ``paper``, ``linear``).
+        A key of :data:`FRICTION_LAWS` (``smooth``, the default, ``paper``, ``linear``).
     save_every : float or None
         Output interval [s], a multiple of ``Ts``; default about 1000 outputs.
     Ts : float or None
-        Controller sample period [s]; default ``T/100``.
+        Controller sample period [s]; default the design's.
     progress : bool
         Show a tqdm bar (also off when the environment turns bars off, :mod:`nanofb._config`).
     scheme : str
-        A key of :data:`SCHEMES`.
+        A key of :data:`SCHEMES` (default ``exponential``).
     step : StepControl or None
         Refinement tolerances and limits (default ``StepControl()``).
     brownian_dt : float or None
@@ -197,71 +163,43 @@ def simulate(
     CostError
         The estimated (or, while running, the measured) cost exceeds the limits
         and ``force`` is false.
+    DesignError
+        A setting that is out of range or does not fit the others, naming it.
+    TypeError
+        An unknown keyword, or both ``settings`` and keywords.
     """
-    if not isinstance(design, Design):
-        raise TypeError(f"design must be a Design, got {type(design).__name__}")
-    if controller is None:
-        controller = design_controller(**design.controller.choice())
-    if scheduler is not None:  # every other parameter of this call goes unchanged to each chunk
-        options = {k: v for k, v in locals().items() if k not in ("design", "scheduler", "chunk_paths")}
+    s = _settings(design, settings, keywords)
+    if s.scheduler is not None:  # each chunk resolves the caller's arguments again
+        if not s.keywords:
+            raise TypeError("a SimSettings with a scheduler must come from SimSettings.resolve")
         from ._dask import simulate_distributed  # Dask is optional and heavy: only when asked for
 
-        return simulate_distributed(design, scheduler=scheduler, chunk_paths=chunk_paths, **options)
-    if chunk_paths is not None:
-        raise DesignError("chunk_paths", "needs a scheduler (chunks are Dask tasks)")
-    entry, cc, controller = _resolve(controller, controller_impl)
-    law = _pick(FRICTION_LAWS, friction, "friction")
-    sch = _pick(SCHEMES, scheme, "scheme")
-    model_code = _pick(MODELS, model, "model")
-    if model not in sch.models:
-        raise DesignError("scheme", f"scheme {scheme!r} does not support the {model} model")
-    if isinstance(n_paths, bool) or not isinstance(n_paths, int | np.integer) or n_paths < 1:
-        raise DesignError("n_paths", f"must be a positive integer, got {n_paths!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**63:
-        raise DesignError("seed", f"must be an integer in [0, 2**63), got {seed!r}")
-    t_end, dt, Ts, save_every, brownian_dt = (  # pint Quantities of time -> s
-        as_internal(v, "s", k) for k, v in (("t_end", t_end), ("dt", dt), ("Ts", Ts),
-                                            ("save_every", save_every), ("brownian_dt", brownian_dt)))
-    for key, val in (("t_end", t_end), ("dt", dt), ("Ts", Ts), ("save_every", save_every),
-                     ("brownian_dt", brownian_dt)):
-        if val is not None and (isinstance(val, bool) or not isinstance(val, int | float)
-                                or not math.isfinite(val) or val <= 0):
-            raise DesignError(key, f"must be a positive number of seconds, got {val!r}")
-    if isinstance(first_path, bool) or not isinstance(first_path, int | np.integer) or not (
-            0 <= first_path < 2**62):
-        raise DesignError("first_path", f"must be a non-negative integer, got {first_path!r}")
-    step = step or StepControl()
-    if not isinstance(step, StepControl):
-        raise TypeError("step must be a StepControl")
-    n_paths, seed = int(n_paths), int(seed)
+        options = {k: v for k, v in s.keywords if k not in ("scheduler", "chunk_paths")}
+        return simulate_distributed(design, scheduler=s.scheduler, chunk_paths=s.chunk_paths, **options)
+    if progress_enabled(s.progress):
+        print(s.choice.line(), file=sys.stderr)
+    check_cost(s.cost(design), force=s.force, progress=s.progress)
+    fp, ip = _kernel_arrays(design, s)
+    if s.friction == "paper" and s.model == "inertial" and not design.v0 > 0:
+        raise DesignError("initial.v0", "the paper friction law needs v0 > 0")
+    return _run(design, s, fp, ip)
 
-    Ts = float(Ts) if Ts is not None else design.controller.sample_period
-    choice = choose_step(design, Ts, t_end=float(t_end), n_paths=n_paths, friction=friction, model=model,
-                         scheme=scheme, step=step, dt=dt, feedback=_feedback(entry, cc, controller),
-                         threads=None)
-    dt = choice.dt
-    if progress_enabled(progress):
-        print(choice.line(), file=sys.stderr)
-    n_sub = _multiple(Ts, dt, "dt", "Ts")
-    n_samples = _multiple(float(t_end), Ts, "t_end", "t_end")
-    bdt = float(brownian_dt) if brownian_dt is not None else dt
-    ratio = bdt / dt
-    base = int(round(math.log2(ratio))) if ratio >= 1 else -1
-    if base < 0 or abs(ratio - 2.0**base) > 1e-9 * ratio:
-        raise DesignError("brownian_dt", f"must be dt * 2**b for an integer b >= 0 (dt = {dt:g} s)")
-    if base + step.max_level > 60:
-        raise DesignError("step.max_level", "brownian_dt/dt and max_level together exceed 60 levels")
-    label = f"simulate {design.name} ({controller})"
-    cost = _cost(design, label, controller, n_paths, float(t_end), Ts, dt,
-                 None if save_every is None else float(save_every), feedback=_feedback(entry, cc, controller))
-    check_cost(cost, force=force, progress=progress)
-    stride = (_multiple(float(save_every), Ts, "save_every", "save_every") if save_every is not None
-              else default_stride(n_samples))
-    if n_samples % stride:
-        raise DesignError("save_every", f"t_end = {t_end:g} s must be a multiple of save_every")
-    n_save = n_samples // stride + 1
 
-    tp = design.true_plant()
+def _settings(design: Design, settings: SimSettings | None, keywords: dict[str, Any]) -> SimSettings:
+    if settings is None:
+        return SimSettings.resolve(design, **keywords)
+    if keywords:
+        raise TypeError(f"pass a SimSettings or keywords, not both (got {', '.join(sorted(keywords))})")
+    if not isinstance(settings, SimSettings):
+        raise TypeError(f"settings must be a SimSettings, got {type(settings).__name__}")
+    if not isinstance(design, Design):
+        raise TypeError(f"design must be a Design, got {type(design).__name__}")
+    return settings
+
+
+def _kernel_arrays(design: Design, s: SimSettings) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's float and integer parameter vectors ``(fp, ip)`` for a run."""
+    tp, step = design.true_plant(), s.step
     vs = design.motion.v_star
     fp = np.zeros(N_FP)
     fp[FP_KC], fp[FP_M], fp[FP_F0], fp[FP_F1], fp[FP_F2] = tp.k_c, tp.m, tp.F_f0, tp.F_f1, tp.F_f2
@@ -270,122 +208,75 @@ def simulate(
     fp[FP_SIG], fp[FP_VS] = math.sqrt(tp.D_xi), vs
     fp[FP_TOLX], fp[FP_TOLV] = step.tol_x, step.tol_v
     fp[FP_VFLOOR] = step.v_floor if step.v_floor is not None else vs
-    fp[FP_VMAX], fp[FP_XMAX], fp[FP_SIGETA] = step.v_max, step.x_max, math.sqrt(tp.D_eta / Ts)
-    fp[FP_DT], fp[FP_STIFF], fp[FP_NOISELIN] = dt, step.stiff, step.noise_lin
+    fp[FP_VMAX], fp[FP_XMAX], fp[FP_SIGETA] = step.v_max, step.x_max, math.sqrt(tp.D_eta / s.Ts)
+    fp[FP_DT], fp[FP_STIFF], fp[FP_NOISELIN] = s.dt, step.stiff, step.noise_lin
     fp[FP_NSIG], fp[FP_LATNOISE], fp[FP_SECANT] = step.n_sigma, step.lat_noise, float(step.secant)
-    fp[FP_AVG], fp[FP_TAUV] = (step.separation, choice.timescale("velocity")) if choice.averaging else (0, 0)
+    fp[FP_AVG], fp[FP_TAUV] = ((step.separation, s.choice.timescale("velocity")) if s.choice.averaging
+                               else (0, 0))
     fp[FP_SHIFT] = float(step.average)
     ip = np.zeros(N_IP, dtype=np.int64)
-    ip[IP_SCHEME], ip[IP_MODEL], ip[IP_FRIC] = sch.code, model_code, law.code
-    ip[IP_BASE], ip[IP_LEVELS], ip[IP_NSUB], ip[IP_SEED] = base, step.max_level, n_sub, seed
-    ip[IP_FIRST] = int(first_path)
+    ip[IP_SCHEME], ip[IP_MODEL] = SCHEMES[s.scheme].code, MODELS[s.model]
+    ip[IP_FRIC] = FRICTION_LAWS[s.friction].code
+    ip[IP_BASE], ip[IP_LEVELS], ip[IP_NSUB] = s.brownian_level, step.max_level, s.n_sub
+    ip[IP_SEED], ip[IP_FIRST] = s.seed, s.first_path
+    return fp, ip
 
-    v0 = design.v0
-    if law.name == "paper" and model == "inertial" and not v0 > 0:
-        raise DesignError("initial.v0", "the paper friction law needs v0 > 0")
-    P = n_paths
+
+def _run(design: Design, s: SimSettings, fp: np.ndarray, ip: np.ndarray) -> SimResult:
+    """Integrate the ensemble with the compiled drivers or the Python slow path, and assemble the result."""
+    P, n_samples, stride, Ts = s.n_paths, s.n_samples, s.stride, s.Ts
     x = np.full(P, design.initial.x0)
-    v = np.full(P, v0)
+    v = np.full(P, design.v0)
     status = np.zeros(P, dtype=np.int64)
     tfail = np.full(P, np.nan)
     counts = np.zeros((P, N_COUNTS), dtype=np.int64)
     ws, wi = workspace(P)
-    out = np.empty((N_OUT, P, n_save))
+    out = np.empty((N_OUT, P, s.n_save))
     v_init = None
-    if model == "overdamped":
-        def v_init(u):
-            return [slaved_velocity(xi, ui, law.code, fp) for xi, ui in zip(x, u, strict=True)]
+    if s.model == "overdamped":
+        code = FRICTION_LAWS[s.friction].code
 
+        def v_init(u):
+            return [slaved_velocity(xi, ui, code, fp) for xi, ui in zip(x, u, strict=True)]
+
+    cc, entry = s.compiled, s.controller
     if cc is not None:
         params, n_state = entry.compiled_setup(design, Ts=Ts)
     else:
-        ctrl = entry.python_controller(design, Ts=Ts, n_paths=n_paths)
+        ctrl = entry.python_controller(design, Ts=Ts, n_paths=P)
     _apply_threads()
     note = compile_note(DRIVERS if cc is not None else (advance, advance_serial)) if progress_enabled(
-        progress) else None
+        s.progress) else None
     if note:
         print(note, file=sys.stderr, flush=True)
-    desc = f"simulate {controller}" + (" (Python controller, slow path)" if cc is None else "")
-    bar = open_progress_bar(total=n_samples, desc=desc, enabled=progress, unit="sample")
-    guard = RunGuard(label, n_samples, force=force, progress=progress)
+    desc = f"simulate {s.name}" + (" (Python controller, slow path)" if cc is None else "")
+    bar = open_progress_bar(total=n_samples, desc=desc, enabled=s.progress, unit="sample")
+    guard = RunGuard(s.label(design), n_samples, force=s.force, progress=s.progress)
+    arrays = dict(x=x, v=v, status=status, tfail=tfail, counts=counts, fp=fp, ip=ip, Ts=Ts, stride=stride,
+                  n_samples=n_samples, out=out, ws=ws, wi=wi, v_init=v_init, bar=bar, guard=guard)
     wall0 = time.perf_counter()
     if cc is not None:
         block = stride * max(1, -(-n_samples // (_BLOCKS * stride)))
-        state = run_compiled(cc, params, n_state, x=x, v=v, status=status, tfail=tfail, counts=counts, fp=fp,
-                             ip=ip, Ts=Ts, stride=stride, n_samples=n_samples, out=out, ws=ws, wi=wi,
-                             block=block, v_init=v_init, bar=bar, guard=guard)
+        state = run_compiled(cc, params, n_state, block=block, **arrays)
         report = cc.report(state, params) if cc.report is not None else {}
         info_extra = cc.info(design, Ts=Ts, **entry.kwargs) if cc.info is not None else {}
     else:
-        report = _run_python(ctrl, x=x, v=v, status=status, tfail=tfail, counts=counts, fp=fp, ip=ip, Ts=Ts,
-                             n_sub=n_sub, stride=stride, n_samples=n_samples, out=out, ws=ws, wi=wi,
-                             v_init=v_init, bar=bar, guard=guard)
+        report = _run_python(ctrl, n_sub=s.n_sub, **arrays)
         info_extra = _python_info(ctrl)
     bar.close()
     wall = time.perf_counter() - wall0
-    out = dict(zip(OUT_NAMES, out, strict=True))
-
     diag = {"steps": counts[:, 0], "splits": counts[:, 1], "unresolved": counts[:, 2],
             "lattice_frozen": counts[:, 3]}
     diag.update(report)
-    info = {
-        "design": design.name,
-        "controller": controller,
-        "model": model,
-        "friction": friction,
-        "scheme": scheme,
-        "dt": dt,
-        "Ts": Ts,
-        "brownian_dt": bdt,
-        "seed": seed,
-        "t_end": n_samples * Ts,
-        "n_paths": P,
-        "first_path": int(first_path),
-        "wall_time_s": wall,
-        "step": step,
-        "v_floor": fp[FP_VFLOOR],
-        **choice.attrs(),
-        "design_toml": design_to_toml(design),
-    }
-    info["controller_impl"] = "compiled" if cc is not None else "python"
+    info = {"design": design.name, "controller": s.name, "model": s.model, "friction": s.friction,
+            "scheme": s.scheme, "dt": s.dt, "Ts": Ts, "brownian_dt": s.brownian_dt or s.dt,
+            "seed": s.seed, "t_end": n_samples * Ts, "n_paths": P, "first_path": s.first_path,
+            "wall_time_s": wall, "step": s.step, "v_floor": fp[FP_VFLOOR], **s.choice.attrs(),
+            "design_toml": design_to_toml(design), "controller_impl": s.impl}
     info.update(info_extra)
-    ds = build_dataset(out, np.arange(n_save) * stride * Ts, vs, status, tfail, diag, info)
+    ds = build_dataset(dict(zip(OUT_NAMES, out, strict=True)), np.arange(s.n_save) * stride * Ts,
+                       design.motion.v_star, status, tfail, diag, info)
     return SimResult(ds)
-
-
-def _resolve(controller, impl: str) -> tuple[ControllerEntry, CompiledController | None, str]:
-    """``(entry, compiled or None, name)`` for the ``controller`` argument and ``controller_impl``.
-
-    ``compiled`` is ``None`` when the run takes the Python implementation (the slow path).
-    """
-    if impl not in CONTROLLER_IMPLS:
-        raise DesignError("controller_impl",
-                          f"unknown controller_impl {impl!r}; known: {', '.join(CONTROLLER_IMPLS)}")
-    if isinstance(controller, str):
-        entry = _pick(CONTROLLERS, controller, "controller")
-    elif isinstance(controller, ControllerEntry):
-        entry = controller
-    elif isinstance(controller, CompiledController):
-        entry = ControllerEntry(controller.name, compiled=controller)
-    elif callable(controller):  # a Python factory (or PythonController class) instead of a registry name
-        entry = ControllerEntry(getattr(controller, "__name__", type(controller).__name__), python=controller)
-    else:
-        raise TypeError("controller must be a name, a ControllerEntry, a CompiledController or a factory, "
-                        f"got {type(controller).__name__}")
-    if impl == "python" or (impl == "auto" and entry.compiled is None):
-        if entry.python is None:
-            raise DesignError("controller_impl", f"controller {entry.name!r} has no Python implementation")
-        return entry, None, entry.name
-    if entry.compiled is None:
-        raise DesignError("controller_impl", f"controller {entry.name!r} has no compiled implementation")
-    return entry, entry.compiled, entry.name
-
-
-def _feedback(entry: ControllerEntry, cc: CompiledController | None, name: str) -> bool:
-    """Whether the controller samples (for the step choice): the open loop is a ramp, not sampled."""
-    if cc is not None:
-        return cc.step is not None
-    return name.split("(", 1)[0] != "open-loop"
 
 
 def _run_python(ctrl: PythonController, *, x, v, status, tfail, counts, fp, ip, Ts, n_sub, stride, n_samples,
@@ -421,6 +312,9 @@ def _run_python(ctrl: PythonController, *, x, v, status, tfail, counts, fp, ip, 
             if (k + 1) % step_size == 0:
                 bar.update(step_size)
             guard.tick(k + 1)
+            if not (status == 0).any():  # every path has failed: nothing left to integrate
+                out[:, :, (k + 1) // stride + 1:] = np.nan
+                break
     else:
         for i in range(1, n_samples // stride + 1):
             k = (i - 1) * stride
@@ -431,6 +325,9 @@ def _run_python(ctrl: PythonController, *, x, v, status, tfail, counts, fp, ip, 
             x_prev = x.copy()
             bar.update(stride)
             guard.tick(k + stride)
+            if not (status == 0).any():
+                out[:, :, i + 1:] = np.nan
+                break
     return ctrl.report()
 
 
@@ -440,39 +337,11 @@ def _python_info(ctrl: PythonController) -> dict:
     feedforward = getattr(ctrl.law, "feedforward", True)
     return {"filter_dc_gain": ctrl.est.dc_gain,
             "loop_unique_for_all_inputs": loop_unique(ctrl.design, feedforward=feedforward)}
-def _cost(design: Design, label: str, controller: str, n_paths: int, t_end: float, Ts: float, dt: float,
-          save_every: float | None, *, feedback: bool = True) -> RunCost:
-    """:func:`run_cost` of a run whose settings :func:`simulate` has resolved."""
-    window = design.controller.T / Ts if controller.split("(", 1)[0] in WINDOW_CONTROLLERS else 0.0
-    n = threads()
-    travel = abs(design.initial.x0) + design.motion.v_star * t_end
-    return run_cost(label=label, n_paths=n_paths, t_end=t_end, Ts=Ts, dt=dt,
-                    stride=None if save_every is None else max(1.0, save_every / Ts), window_samples=window,
-                    feedback=feedback and controller != "open-loop",
-                    threads=n if n is not None else numba.config.NUMBA_NUM_THREADS,
-                    lattice_periods=travel / design.true_plant().a)
+def simulation_cost(design: Design, settings: SimSettings | None = None, **keywords: Any) -> RunCost:
+    """Estimated cost of :func:`simulate` with these settings or keywords (the pre-flight, ``._preflight``).
 
-
-def simulation_cost(
-    design: Design,
-    *,
-    controller: str | None = None,
-    t_end: float = 20.0,
-    n_paths: int = 20,
-    dt: float | None = None,
-    Ts: float | None = None,
-    save_every: float | None = None,
-) -> RunCost:
-    """Estimated cost of :func:`simulate` with these arguments (the pre-flight, ``nanofb.sim._preflight``).
-
-    Defaults are resolved as :func:`simulate` resolves them; the arguments are
-    not validated (``simulate`` does that). ``validate`` and ``reproduce`` sum
-    the costs of their runs and pass the sum to ``check_cost``.
+    The settings are resolved exactly as :func:`simulate` resolves them (:meth:`SimSettings.resolve`:
+    the same base step for the same friction law, model, scheme and step control), and validated.
+    ``validate`` and ``reproduce`` sum the costs of their runs and pass the sum to ``check_cost``.
     """
-    if controller is None:
-        controller = design_controller(**design.controller.choice()).name
-    Ts = float(Ts) if Ts is not None else design.controller.sample_period
-    dt = float(dt) if dt is not None else default_dt(design, Ts)
-    label = f"simulate {design.name} ({controller})"
-    return _cost(design, label, controller, int(n_paths), float(t_end), Ts, dt,
-                 None if save_every is None else float(save_every))
+    return _settings(design, settings, keywords).cost(design)

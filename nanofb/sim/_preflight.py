@@ -27,12 +27,14 @@ costlier than estimated), and one above the notice threshold says so once.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time
 from dataclasses import dataclass
 
 from .._config import CostError, cost_limits, progress_enabled
+from ._step_choice import StepChoice
 
 __all__ = ["RunCost", "run_cost", "check_cost", "default_stride", "RunGuard", "STEP_SECONDS",
            "SAMPLE_SECONDS", "PATH_SAMPLE_SECONDS"]
@@ -66,6 +68,8 @@ class RunCost:
         Estimated wall time [s] (summed; a lower bound, see the module notes).
     lattice_periods : float
         Largest travel in lattice constants.
+    dt : float
+        Base step of the run [s] (the smallest of the runs), the one the run takes.
     """
 
     label: str
@@ -75,18 +79,19 @@ class RunCost:
     bytes: float
     seconds: float
     lattice_periods: float
+    dt: float = math.nan
 
     def __add__(self, other: RunCost) -> RunCost:
         return RunCost(label=self.label, n_paths=self.n_paths + other.n_paths,
                        samples_per_path=max(self.samples_per_path, other.samples_per_path),
                        base_steps=self.base_steps + other.base_steps, bytes=max(self.bytes, other.bytes),
                        seconds=self.seconds + other.seconds,
-                       lattice_periods=max(self.lattice_periods, other.lattice_periods))
+                       lattice_periods=max(self.lattice_periods, other.lattice_periods),
+                       dt=min(self.dt, other.dt))
 
     def relabel(self, label: str) -> RunCost:
         """The same cost under another label."""
-        return RunCost(label, self.n_paths, self.samples_per_path, self.base_steps, self.bytes, self.seconds,
-                       self.lattice_periods)
+        return dataclasses.replace(self, label=label)
 
 
 def default_stride(n_samples: int, target: int = 1000) -> int:
@@ -126,6 +131,8 @@ def run_cost(
     feedback: bool,
     threads: int,
     lattice_periods: float,
+    compiled: bool = False,
+    choice: StepChoice | None = None,
 ) -> RunCost:
     """Cost of one ensemble from its resolved settings (see the module notes).
 
@@ -157,7 +164,7 @@ def run_cost(
     calls = n_samples if feedback else n_save
     seconds = steps * STEP_SECONDS / cores + calls * (SAMPLE_SECONDS + PATH_SAMPLE_SECONDS * n_paths)
     return RunCost(label=label, n_paths=int(n_paths), samples_per_path=n_samples, base_steps=steps,
-                   bytes=memory, seconds=seconds, lattice_periods=lattice_periods)
+                   bytes=memory, seconds=seconds, lattice_periods=lattice_periods, dt=float(dt))
 
 
 def _duration(seconds: float) -> str:

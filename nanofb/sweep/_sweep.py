@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import inspect
 import json
 import math
 import sys
@@ -17,8 +16,16 @@ from .._config import open_progress_bar
 from .._design_file import design_to_toml
 from .._params import Design, DesignError
 from .._version import __version__
-from ..sim import CONTROLLERS, FRICTION_LAWS, MODELS, SCHEMES, CompiledController, ControllerEntry, simulate
-from ..sim._ensemble import default_dt
+from ..sim import (
+    CONTROLLERS,
+    FRICTION_LAWS,
+    MODELS,
+    SCHEMES,
+    CompiledController,
+    ControllerEntry,
+    SimSettings,
+)
+from ..sim._settings import KEYWORDS
 from ..validate import STICK_SLIP_THRESHOLD
 from ._axes import SweepAxis, parse_axis, with_value
 from ._cells import failed_record, run_cell
@@ -30,7 +37,7 @@ __all__ = ["sweep", "plan_cost"]
 #: simulate() keywords a sweep fixes itself or that make no sense per cell.
 _RESERVED = {"design", "controller", "n_paths", "t_end", "seed", "progress", "first_path", "scheduler",
              "chunk_paths"}
-_SIM_OPTIONS = set(inspect.signature(simulate).parameters) - _RESERVED
+_SIM_OPTIONS = set(KEYWORDS) - _RESERVED
 #: Reruns of a cell task that raised (not a design reason: those are recorded, never raised).
 RETRIES = 2
 
@@ -64,13 +71,20 @@ def _controller_name(controller: Any) -> str:
 
 def plan_cost(designs: dict[int, Design], n_paths: int, t_end: float,
               options: dict[str, Any]) -> dict[str, Any]:
-    """Cost of the cells ``designs``: base steps ``t_end/dt`` per path (refinement adds more) and samples."""
+    """Cost of the cells ``designs``: base steps ``t_end/dt`` per path (refinement adds more) and samples.
+
+    Each cell's step is that of its run (:meth:`nanofb.sim.SimSettings.resolve` with the sweep's
+    options, friction law, model and scheme included); a cell whose settings do not resolve is left out
+    (it fails with its reason when it runs).
+    """
     steps, samples = [], []
     for d in designs.values():
-        Ts = float(options["Ts"]) if options.get("Ts") is not None else d.controller.sample_period
-        dt = float(options["dt"]) if options.get("dt") is not None else default_dt(d, Ts)
-        steps.append(t_end / dt)
-        samples.append(t_end / Ts)
+        try:
+            s = SimSettings.resolve(d, n_paths=n_paths, t_end=t_end, progress=False, **options)
+        except DesignError:
+            continue
+        steps.append(t_end / s.dt)
+        samples.append(t_end / s.Ts)
     if not steps:
         return {"cells": 0, "paths_per_cell": n_paths, "base_steps_per_path": [0, 0], "path_steps": 0,
                 "samples_per_cell": [0, 0]}

@@ -10,7 +10,7 @@ import numpy as np
 from .._config import progress_enabled
 from .._inputs import InputError
 from .._params import Design
-from ..sim import MIN_STATIONARY_PATHS, RunCost, SimResult, check_cost, simulate, simulation_cost
+from ..sim import MIN_STATIONARY_PATHS, RunCost, SimResult, SimSettings, check_cost, simulate
 
 __all__ = ["RunSettings", "Runner", "output_interval"]
 
@@ -123,13 +123,21 @@ class Runner:
         n_paths = s.n_paths if n_paths is None else n_paths
         return (design, controller, int(n_paths), float(t_end), int(s.seed), float(save_every))
 
+    def sim_settings(self, design: Design, controller: str, *, n_paths: int | None = None,
+                     t_end: float | None = None, save_every: float | None = None) -> SimSettings:
+        """The :class:`~nanofb.sim.SimSettings` of :meth:`run` with these arguments (what its cost and
+        its run both read)."""
+        _, _, n_paths, t_end, seed, save_every = self.key(design, controller, n_paths=n_paths, t_end=t_end,
+                                                          save_every=save_every)
+        return SimSettings.resolve(design, controller=controller, t_end=t_end, n_paths=n_paths, seed=seed,
+                                   save_every=save_every, progress=self.progress, force=self.settings.force,
+                                   scheduler=self.settings.scheduler)
+
     def cost(self, design: Design, controller: str, *, n_paths: int | None = None, t_end: float | None = None,
              save_every: float | None = None) -> RunCost:
-        """Estimated cost of :meth:`run` with these arguments (:func:`nanofb.sim.simulation_cost`)."""
-        _, _, n_paths, t_end, _, save_every = self.key(design, controller, n_paths=n_paths, t_end=t_end,
-                                                       save_every=save_every)
-        return simulation_cost(design, controller=getattr(controller, "name", controller), t_end=t_end,
-                               n_paths=n_paths, save_every=save_every)
+        """Estimated cost of :meth:`run` with these arguments (:meth:`nanofb.sim.SimSettings.cost`)."""
+        return self.sim_settings(design, controller, n_paths=n_paths, t_end=t_end,
+                                 save_every=save_every).cost(design)
 
     def preflight(self, label: str, plan: list[tuple[Design, str]]) -> RunCost:
         """Refuse the planned runs together when their cost is absurd (unless ``settings.force``).
@@ -165,13 +173,11 @@ class Runner:
         key = self.key(design, controller, n_paths=n_paths, t_end=t_end, save_every=save_every)
         if key in self._cache:
             return self._cache[key]
-        _, _, n_paths, t_end, seed, save_every = key
+        settings = self.sim_settings(design, controller, n_paths=n_paths, t_end=t_end, save_every=save_every)
         # a diverging path overflows in the Python estimators (slow path) before the kernel marks it
         # diverged: the divergence is what the run reports (status, no_divergence), not a warning
         with np.errstate(over="ignore", invalid="ignore"):
-            res = simulate(design, controller=controller, t_end=t_end, n_paths=n_paths, seed=seed,
-                           save_every=save_every, progress=self.progress, force=self.settings.force,
-                           scheduler=self.settings.scheduler)
+            res = simulate(design, settings)
         self._cache[key] = res
         self.log.append({"design": design.name, "controller": getattr(controller, "name", controller),
                          **res.summary()})

@@ -57,6 +57,7 @@ class ValidationResult:
     prediction: SpecPrediction | None = None
     notes: tuple[str, ...] = ()
     robust: bool = False
+    stopped: str = ""
 
     @property
     def all_passed(self) -> bool:
@@ -76,12 +77,15 @@ class ValidationResult:
         d["t_end_s"] = self.t_end
         d["prediction"] = None if self.prediction is None else self.prediction.to_dict()
         d["notes"] = list(self.notes)
+        d["stopped"] = self.stopped or None
         d["runs"] = self.runs
         return d
 
     def summary_line(self) -> str:
         """One line: the verdict, and the uncertainty runs only for a robust spec."""
         verdict = "VALIDATED" if self.all_passed else "NOT validated"
+        if self.stopped:
+            return f"{verdict}: {self.stopped} (t_end = {self.t_end:.6g} s)"
         if not self.robust:
             return f"{verdict} against the spec (nominal plant, t_end = {self.t_end:.6g} s)"
         return (f"{verdict} against the spec on the nominal plant, {self.corners} uncertainty corners and "
@@ -275,7 +279,8 @@ def validate_design(
         beside = (f"; linear prediction: sampled loop ({pred.estimator}) {sx}, continuous "
                   f"{pred.sigma_x_continuous:.3g} nm")
     conds: list[Condition] = []
-    for d in designs:
+    stopped = ""
+    for i, d in enumerate(designs):
         res = runner.run(d, entry)
         tag = "" if d is nominal else f"@{d.name.split('[', 1)[-1].rstrip(']')}"
         failed = res.ds.attrs["n_paths"] - res.n_ok
@@ -289,6 +294,9 @@ def validate_design(
                 f"paths that failed ({res.status_counts()}){_hot_tip_hint(d, name) if failed else ''}",
             )
         )
+        if res.n_ok == 0:  # every path failed: the design is refused, the other runs would say no more
+            stopped = _stop_note(res, d, i, len(designs))
+            break
         if res.n_ok < MIN_STATIONARY_PATHS:
             continue
         st = res.stationary()
@@ -319,5 +327,16 @@ def validate_design(
         design=design.name, conditions=tuple(conds), margin=1.0, travel=design.motion.v_star * t_end * 1e-9
     )
     return ValidationResult(check=check, runs=runner.log, corners=len(box), samples=len(inside),
-                            t_end=float(t_end), prediction=pred, notes=tuple(notes), robust=robust)
+                            t_end=float(t_end), prediction=pred, notes=tuple(notes), robust=robust,
+                            stopped=stopped)
+
+
+def _stop_note(res: Any, design: Design, index: int, n_runs: int) -> str:
+    """The line of a validation stopped early: which run diverged, when its first path failed."""
+    t = res.ds["failure_time"].values
+    first = float(np.nanmin(t)) if np.isfinite(t).any() else math.nan
+    which = "the nominal plant" if index == 0 else f"run {index + 1} of {n_runs}"
+    left = n_runs - index - 1
+    return (f"stopped early: every path of {design.name!r} ({which}) failed ({res.status_counts()}; the "
+            f"first at t = {first:.3g} s); {left} further run{'s' if left != 1 else ''} not made")
 
