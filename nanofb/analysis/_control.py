@@ -36,7 +36,8 @@ Discrete-time estimators (``dt = Ts``) follow the convention of ``nanofb.estimat
 law) and ``e`` (``x(t_k)``, read only by idealizations), output ``eh`` (``xhat_k``), all deviations
 in nm. :func:`closed_loop_system` closes them with :func:`sampled_plant_system` (zero-order hold,
 integrate-and-dump force) and the sampled law (trapezoidal integrator, as the simulator's
-``PaperLaw``). A new estimator plugs in with one entry of :data:`ESTIMATOR_SYSTEMS` (see its notes).
+``PaperLaw``). A new estimator plugs in with its entry in :data:`nanofb.estimators.ESTIMATOR_ENTRIES`
+(``system``: a builder here, or its choice's ``linear_model``); :data:`ESTIMATOR_SYSTEMS` is a view.
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ import numpy as np
 import scipy.linalg
 
 from .._params import Design, DesignError
-from ..estimators import Direct, EstimatorChoice, Kalman
+from ..estimators import ESTIMATOR_ENTRIES, LINEAR_MODEL, EstimatorChoice, load_implementation
 
 __all__ = [
     "ESTIMATOR_SYSTEMS",
@@ -194,12 +195,9 @@ def _discrete(choice: EstimatorChoice) -> Callable[..., Any]:
     return build
 
 
-ESTIMATOR_SYSTEMS: dict[str, Callable[..., Any]] = {
-    "paper": _paper_estimator,
-    "analysis": _analysis_estimator,
-    "ideal": _ideal_estimator,
-    "direct": _discrete(Direct()),
-    "kalman": _discrete(Kalman()),
+ESTIMATOR_SYSTEMS: dict[str, Callable[..., Any]] = {  # a view of nanofb.estimators.ESTIMATOR_ENTRIES
+    name: (_discrete(e.make_choice()) if e.system == LINEAR_MODEL else load_implementation(e.system))
+    for name, e in ESTIMATOR_ENTRIES.items() if e.system is not None
 }
 
 #: ``nanofb.estimators`` signal names -> the names used here.

@@ -38,14 +38,18 @@ from ._law import FeedbackLaw as FeedbackLaw
 from ._law import LawCoefficients as LawCoefficients
 from ._paper import PaperWindow as PaperWindow
 from ._paper import PaperWindowCoefficients as PaperWindowCoefficients
+from ._registry import ESTIMATOR_ENTRIES as ESTIMATOR_ENTRIES
+from ._registry import LINEAR_MODEL as LINEAR_MODEL
+from ._registry import EstimatorEntry as EstimatorEntry
+from ._registry import implementations as implementations
+from ._registry import load_implementation as load_implementation
+from ._registry import register_estimator as register_estimator
 
-#: Estimator choices by the name a design selects them with (``controller.estimator``).
+#: Estimator choices by the name a design selects them with (``controller.estimator``), a view of
+#: :data:`ESTIMATOR_ENTRIES` (the entries with a choice class of their own, no options bound).
 #: ``ideal`` is a labelled idealization (``realizable = False``) that a design may not choose.
 ESTIMATORS: dict[str, type[EstimatorChoice]] = {
-    "paper": PaperWindow,
-    "direct": Direct,
-    "kalman": Kalman,
-    "ideal": Ideal,
+    name: e.choice for name, e in ESTIMATOR_ENTRIES.items() if e.choice is not None and not e.choice_options
 }
 
 
@@ -84,6 +88,12 @@ def estimator_choice(estimator: str | EstimatorChoice, **params: Any) -> Estimat
 
 __all__ = [
     "ESTIMATORS",
+    "ESTIMATOR_ENTRIES",
+    "EstimatorEntry",
+    "LINEAR_MODEL",
+    "implementations",
+    "load_implementation",
+    "register_estimator",
     "INPUTS",
     "Direct",
     "DirectCoefficients",

@@ -11,6 +11,7 @@ from .._io import atomic_savefig
 from .._params import Design
 from ..analysis import floquet, robust_margin, stability_region
 from ..check import check_design
+from ..estimators import ESTIMATOR_ENTRIES
 from ..sim import MIN_STATIONARY_PATHS
 from ..validate import Runner, linear_prediction, stick_slip
 from ._markdown import md_table
@@ -18,8 +19,9 @@ from ._markdown import md_table
 __all__ = ["analysis_section", "weak_noise_section", "weak_run_size", "ESTIMATORS", "FAST_SAMPLED_PATHS"]
 
 #: The estimator realizations the report runs side by side (controller keys of :mod:`nanofb.sim`):
-#: on the paper's designs, and in the weak-noise regime where the linear theory is meant to hold.
-ESTIMATORS = ("paper", "analysis", "ideal")
+#: on the paper's designs, and in the weak-noise regime where the linear theory is meant to hold
+#: (the entries of :data:`nanofb.estimators.ESTIMATOR_ENTRIES` marked ``in_report``: a view).
+ESTIMATORS = tuple(name for name, e in ESTIMATOR_ENTRIES.items() if e.in_report)
 
 
 #: Paths of a weak-noise `paper` run with more than :data:`FAST_SAMPLES` controller samples per path:

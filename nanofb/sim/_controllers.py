@@ -54,7 +54,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._params import Design, DesignError, integer_ratio
+from .._params import Design, DesignError
+from ..estimators import PaperWindow, implementations
 from ._loop import loop_root_count, nearest_roots
 
 __all__ = [
@@ -175,16 +176,8 @@ class PaperEstimator(Estimator):
         if rule not in ("solve", "zoh"):
             raise ValueError(f"unknown loop rule {rule!r}; known: solve, zoh")
         self.rule = rule
-        c = design.controller
-        N = integer_ratio(c.T, Ts)
-        if N is None:
-            raise DesignError("controller.T", f"the window T = {c.T:g} s must be a multiple of Ts = {Ts:g} s")
-        self.N = N
-        g = c.gamma_ft
-        self.r = math.exp(-g * Ts)
-        self.rN = self.r**self.N
-        self.gain = Ts * (-math.expm1(-g * Ts) / (g * Ts) if g > 0 else 1.0) / c.T
-        self.powers = self.r ** np.arange(self.N)
+        w = PaperWindow(rule=rule).coefficients(design, Ts=Ts)  # the window's numbers, written once
+        self.N, self.r, self.rN, self.gain, self.powers = w.N, w.r, w.rN, w.gain, w.powers
         self.buf = np.zeros((self.N, n_paths))
         self.S = np.zeros(n_paths)
         self.Fhat = np.zeros(n_paths)
@@ -400,11 +393,11 @@ def paired(est_cls: type[Estimator], law_cls: type[Law], **est_kw) -> Controller
 
 #: The Python reference implementations of the built-in controllers (slow path):
 #: ``factory(design, *, Ts, n_paths, **options) -> PythonController`` (``feedforward=False`` for the
-#: paper law; the estimators ``direct`` and ``kalman`` are in :mod:`nanofb.sim._estimators_py`).
+#: paper law): the open loop, and the estimators of :data:`nanofb.estimators.ESTIMATOR_ENTRIES` whose
+#: Python reference is in this module, paired with the paper's law (a view; ``direct`` and ``kalman``
+#: are in :mod:`nanofb.sim._estimators_py`).
 PYTHON_CONTROLLERS: dict[str, ControllerFactory] = {
     "open-loop": OpenLoop,
-    "paper": paired(PaperEstimator, PaperLaw, rule="solve"),
-    "paper-zoh": paired(PaperEstimator, PaperLaw, rule="zoh"),
-    "analysis": paired(AnalysisEstimator, PaperLaw),
-    "ideal": paired(IdealEstimator, PaperLaw),
+    **{name: paired(cls, PaperLaw, **options)
+       for name, (cls, options) in implementations("python", __name__).items()},
 }

@@ -26,7 +26,8 @@ import math
 import numpy as np
 
 from .._params import Design
-from ._controllers import PaperEstimator, loop_unique
+from ..estimators import PaperWindow, implementations
+from ._controllers import loop_unique
 from ._jit import njit
 from ._kcontrol import (
     LP_A,
@@ -44,7 +45,7 @@ from ._kcontrol import (
 )
 from ._loop import count_constants, nearest_root, root_constants, root_count
 
-__all__ = ["BUILTIN_COMPILED"]
+__all__ = ["BUILTIN_COMPILED", "OPEN_LOOP", "PAPER", "PAPER_ZOH", "ANALYSIS", "IDEAL"]
 
 W_N, W_R, W_RN, W_GAIN, W_PSUM, W_H, W_PERIOD, W_B, W_Y1, W_LMIN = range(N_LAW_P, N_LAW_P + 10)
 W_POW = N_LAW_P + 10
@@ -91,17 +92,18 @@ def _analysis_step(k, t, F_m, x, u_prev, s, prm):
 
 # ------------------------------------------------------------- window filter
 def _window_setup(design: Design, *, Ts: float, feedforward: bool = True):
-    """Parameters of the window filter, computed exactly as :class:`~nanofb.sim.PaperEstimator` does."""
-    est = PaperEstimator(design, Ts=Ts, n_paths=1)
+    """Parameters of the window filter: :meth:`nanofb.estimators.PaperWindow.coefficients`, the numbers
+    :class:`~nanofb.sim.PaperEstimator` uses too."""
+    w = PaperWindow().coefficients(design, Ts=Ts)
     law = law_params(design, Ts=Ts, feedforward=feedforward)
     H, period = count_constants(law[LP_K], law[LP_F2], law[LP_A])
     b, y1, lmin = root_constants(law[LP_K], law[LP_F2], law[LP_A])
-    head = [est.N, est.r, est.rN, est.gain, float(est.powers.sum()), H, period, b, y1, lmin]
-    return np.concatenate([law, head, est.powers]), S_BUF + est.N
+    head = [w.N, w.r, w.rN, w.gain, float(w.powers.sum()), H, period, b, y1, lmin]
+    return np.concatenate([law, head, w.powers]), S_BUF + w.N
 
 
 def _window_info(design: Design, *, Ts: float, feedforward: bool = True) -> dict:
-    return {"filter_dc_gain": PaperEstimator(design, Ts=Ts, n_paths=1).dc_gain,
+    return {"filter_dc_gain": PaperWindow().coefficients(design, Ts=Ts).dc_gain,
             "loop_unique_for_all_inputs": loop_unique(design, feedforward=feedforward)}
 
 
@@ -170,14 +172,15 @@ def _paper_zoh_step(k, t, F_m, x, u_prev, s, prm):
     return law_control(t, xhat, s, prm), xhat
 
 
-#: The compiled built-ins by controller key.
+OPEN_LOOP = CompiledController(setup=_open_setup, init=_open_init, name="open-loop")
+PAPER = CompiledController(setup=_window_setup, init=_window_init, step=_paper_step, report=_window_report,
+                           info=_window_info, name="paper")
+PAPER_ZOH = CompiledController(setup=_window_setup, init=_window_init, step=_paper_zoh_step,
+                               report=_window_report, info=_window_info, name="paper-zoh")
+ANALYSIS = CompiledController(setup=_analysis_setup, init=_law_init, step=_analysis_step, name="analysis")
+IDEAL = CompiledController(setup=_law_setup, init=_law_init, step=_ideal_step, name="ideal")
+
+#: The compiled built-ins by controller key: the open loop, and the estimators of
+#: :data:`nanofb.estimators.ESTIMATOR_ENTRIES` whose compiled version is in this module (a view).
 BUILTIN_COMPILED: dict[str, CompiledController] = {
-    "open-loop": CompiledController(setup=_open_setup, init=_open_init, name="open-loop"),
-    "paper": CompiledController(setup=_window_setup, init=_window_init, step=_paper_step,
-                                report=_window_report, info=_window_info, name="paper"),
-    "paper-zoh": CompiledController(setup=_window_setup, init=_window_init, step=_paper_zoh_step,
-                                    report=_window_report, info=_window_info, name="paper-zoh"),
-    "analysis": CompiledController(setup=_analysis_setup, init=_law_init, step=_analysis_step,
-                                   name="analysis"),
-    "ideal": CompiledController(setup=_law_setup, init=_law_init, step=_ideal_step, name="ideal"),
-}
+    "open-loop": OPEN_LOOP, **{name: cc for name, (cc, _) in implementations("compiled", __name__).items()}}

@@ -24,11 +24,11 @@ import math
 import numpy as np
 
 from .._params import Design
-from ..estimators import Direct, Kalman
+from ..estimators import Direct, Kalman, implementations
 from ._jit import njit
 from ._kcontrol import LP_DXHAT0, N_LAW_P, N_LAW_S, CompiledController, law_control, law_params, law_start
 
-__all__ = ["ESTIMATOR_COMPILED", "direct_params", "kalman_params"]
+__all__ = ["ESTIMATOR_COMPILED", "DIRECT", "KALMAN", "direct_params", "kalman_params"]
 
 D_BETA, D_KC, D_VS = range(N_LAW_P, N_LAW_P + 3)
 D_D = N_LAW_S
@@ -111,8 +111,10 @@ def _kalman_step(k, t, F_m, x, u_prev, s, prm):
     return law_control(t, xhat, s, prm), xhat
 
 
-#: The compiled estimator controllers by key.
+DIRECT = CompiledController(setup=direct_params, init=_direct_init, step=_direct_step, name="direct")
+KALMAN = CompiledController(setup=kalman_params, init=_kalman_init, step=_kalman_step, name="kalman")
+
+#: The compiled estimator controllers by key: the entries of
+#: :data:`nanofb.estimators.ESTIMATOR_ENTRIES` whose compiled version is in this module (a view).
 ESTIMATOR_COMPILED: dict[str, CompiledController] = {
-    "direct": CompiledController(setup=direct_params, init=_direct_init, step=_direct_step, name="direct"),
-    "kalman": CompiledController(setup=kalman_params, init=_kalman_init, step=_kalman_step, name="kalman"),
-}
+    name: cc for name, (cc, _) in implementations("compiled", __name__).items()}

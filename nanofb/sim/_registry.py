@@ -16,6 +16,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from .._params import Design, DesignError
+from ..estimators import ESTIMATOR_ENTRIES, implementations
+from . import _estimators_py
 from ._controllers import (
     LAW_OPTIONS,
     PYTHON_CONTROLLERS,
@@ -26,7 +28,6 @@ from ._controllers import (
     PythonController,
     paired,
 )
-from ._estimators_py import DirectEstimator, KalmanEstimator
 from ._kbuiltins import BUILTIN_COMPILED
 from ._kcontrol import CompiledController
 from ._kestimators import ESTIMATOR_COMPILED
@@ -100,10 +101,12 @@ def _fmt(k: str, v: Any) -> str:
     return f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
 
 
-#: Estimator controllers of :mod:`nanofb.estimators` paired with the paper's law (Python references).
+#: Estimator controllers of :mod:`nanofb.estimators` paired with the paper's law (Python references):
+#: the entries of :data:`nanofb.estimators.ESTIMATOR_ENTRIES` whose reference is in
+#: :mod:`nanofb.sim._estimators_py` (a view).
 ESTIMATOR_CONTROLLERS: dict[str, ControllerFactory] = {
-    "direct": paired(DirectEstimator, PaperLaw),
-    "kalman": paired(KalmanEstimator, PaperLaw),
+    name: paired(cls, PaperLaw, **options)
+    for name, (cls, options) in implementations("python", _estimators_py.__name__).items()
 }
 
 #: Controllers by name (the ``controller`` parameter of :func:`~nanofb.sim.simulate`).
@@ -148,8 +151,7 @@ def controller_factory(name: str, **options: Any) -> ControllerEntry:
 
 
 #: ``controller.estimator`` values and the registry keys they select.
-_ESTIMATOR_KEYS = {"paper": "paper", "paper-zoh": "paper-zoh", "direct": "direct", "kalman": "kalman",
-                   "analysis": "analysis", "ideal": "ideal"}
+_ESTIMATOR_KEYS = {name: name for name in ESTIMATOR_ENTRIES}
 
 
 def design_controller(estimator: str = "paper", *, feedforward: bool = True, lowpass_tau: float | None = None,

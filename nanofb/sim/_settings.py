@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numba
 import numpy as np
@@ -157,6 +157,8 @@ class SimSettings:
     keywords: tuple[tuple[str, Any], ...] = ()
     n_sub: int = field(init=False)
     n_samples: int = field(init=False)
+    #: The keyword arguments of :meth:`resolve` (and of ``simulate``).
+    KEYWORDS: ClassVar[tuple[str, ...]] = KEYWORDS
     stride: int = field(init=False)
     n_save: int = field(init=False)
     brownian_level: int = field(init=False)

@@ -25,7 +25,6 @@ from ..sim import (
     ControllerEntry,
     SimSettings,
 )
-from ..sim._settings import KEYWORDS
 from ..validate import STICK_SLIP_THRESHOLD
 from ._axes import SweepAxis, parse_axis, with_value
 from ._cells import failed_record, run_cell
@@ -37,7 +36,7 @@ __all__ = ["sweep", "plan_cost"]
 #: simulate() keywords a sweep fixes itself or that make no sense per cell.
 _RESERVED = {"design", "controller", "n_paths", "t_end", "seed", "progress", "first_path", "scheduler",
              "chunk_paths"}
-_SIM_OPTIONS = set(KEYWORDS) - _RESERVED
+_SIM_OPTIONS = set(SimSettings.KEYWORDS) - _RESERVED
 #: Reruns of a cell task that raised (not a design reason: those are recorded, never raised).
 RETRIES = 2
 
