@@ -1,4 +1,4 @@
-"""One run-settings object: the cost pre-flight and the run read the same settings; early stop; CLI default."""
+"""One run-settings object: the cost pre-flight and the run read the same settings; early stop; CLI."""
 
 import dataclasses
 import json
@@ -18,6 +18,7 @@ from nanofb.sim import (
     simulate,
     simulation_cost,
 )
+from nanofb.sim._ensemble import pilot_refinement
 from nanofb.sim._step_choice import default_dt
 from nanofb.validate import validate_design
 
@@ -91,3 +92,15 @@ def test_cli_simulate_uses_the_design_estimator(capsys):
     rc = main(["simulate", QUIET, "--controller", "paper", "--paths", "2", "--t-end", "0.001", "--json"])
     assert rc == 0
     assert json.loads(capsys.readouterr().out)["controller"] == "paper"
+
+
+def test_the_pilot_measures_the_refinement_the_run_takes():
+    """A stiff lattice (2 pi F_f2/a = 2.4e4 N/m) refines each base step some 250 times (bench_preflight)."""
+    d = dataclasses.replace(PAPER, plant=dataclasses.replace(PAPER.plant, F_f2=1e3))
+    s = SimSettings.resolve(d, controller="paper", t_end=2 * PAPER.controller.sample_period, n_paths=2,
+                            progress=False)
+    measured = pilot_refinement(d, s)
+    res = simulate(d, s)
+    actual = float(res.ds["steps"].sum()) / (s.n_paths * s.n_samples * s.n_sub)
+    assert actual > 20 and 1 / 3 < measured / actual < 3
+    assert s.cost(d, refinement=measured).seconds > 3 * s.cost(d).seconds

@@ -10,7 +10,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from .._config import open_progress_bar, progress_enabled, threads
+from .._config import cost_limits, open_progress_bar, progress_enabled, threads
 from .._design_file import design_to_toml
 from .._params import Design, DesignError
 from ._closed_loop import DRIVERS, N_OUT, OUT_NAMES, run_compiled
@@ -73,6 +73,11 @@ __all__ = ["simulate", "default_dt", "simulation_cost", "SimSettings"]
 _PARALLEL_MIN_STEPS = 200
 #: Progress-bar updates per compiled run (the block size never changes the results).
 _BLOCKS = 100
+#: Estimated seconds above which the pre-flight measures the step refinement with a pilot run.
+PILOT_ABOVE_SECONDS = 0.05
+#: Base steps per path of the pilot (at most; at most a quarter of one path of the run), and its paths.
+PILOT_STEPS = 20000
+PILOT_PATHS = 2
 
 
 def _apply_threads() -> None:
@@ -124,10 +129,8 @@ def simulate(design: Design, settings: SimSettings | None = None, **keywords: An
         Controller sample period [s]; default the design's.
     progress : bool
         Show a tqdm bar (also off when the environment turns bars off, :mod:`nanofb._config`).
-    scheme : str
-        A key of :data:`SCHEMES` (default ``exponential``).
-    step : StepControl or None
-        Refinement tolerances and limits (default ``StepControl()``).
+    scheme, step : str, StepControl or None
+        A key of :data:`SCHEMES` (default ``exponential``); refinement tolerances and limits.
     brownian_dt : float or None
         Root step of the Brownian tree, ``dt * 2**b``; default ``dt``. Runs
         with the same ``brownian_dt`` and seed follow the same Brownian path,
@@ -178,11 +181,49 @@ def simulate(design: Design, settings: SimSettings | None = None, **keywords: An
         return simulate_distributed(design, scheduler=s.scheduler, chunk_paths=s.chunk_paths, **options)
     if progress_enabled(s.progress):
         print(s.choice.line(), file=sys.stderr)
-    check_cost(s.cost(design), force=s.force, progress=s.progress)
-    fp, ip = _kernel_arrays(design, s)
     if s.friction == "paper" and s.model == "inertial" and not design.v0 > 0:
         raise DesignError("initial.v0", "the paper friction law needs v0 > 0")
+    check_cost(estimate(design, s), force=s.force, progress=s.progress)
+    fp, ip = _kernel_arrays(design, s)
     return _run(design, s, fp, ip)
+
+
+def estimate(design: Design, s: SimSettings, *, pilot: bool = True) -> RunCost:
+    """The pre-flight's cost of a run: :meth:`SimSettings.cost`, with the refinement a pilot measures.
+
+    A run estimated above :data:`PILOT_ABOVE_SECONDS` but within the limit on its duration gets a
+    pilot (:func:`pilot_refinement`), because the refinement of its steps, which no formula knows,
+    may multiply its cost (``k_c = 1e6 N/m``: 13 sub-steps per base step, ``F_f2 = 1e3 nN``: 250,
+    ``benchmarks/bench_preflight.py``).
+    """
+    cost = s.cost(design)
+    if not pilot or not PILOT_ABOVE_SECONDS < cost.seconds <= cost_limits()["max_run_seconds"]:
+        return cost
+    return s.cost(design, refinement=pilot_refinement(design, s))
+
+
+def pilot_refinement(design: Design, s: SimSettings) -> float:
+    """Steps per base step of a pilot: the open loop of the same plant, step, law, model and scheme.
+
+    :data:`PILOT_PATHS` paths over :data:`PILOT_STEPS` base steps or a quarter of one path of the
+    run, whichever is fewer (a sample period of at most 256 base steps), compiled; the open loop
+    pushes the tip at ``v*`` as the closed loop does on average, and slips where a stick-slip plant
+    slips, so a feedback run's refinement is not underestimated. 1.0 when the pilot cannot run.
+    (Its time is not used: on a shared machine the wall time of so short a run measures the load.)
+    """
+    m = min(s.n_sub, 256)
+    steps = max(m, min(PILOT_STEPS, s.n_samples * s.n_sub // 4))
+    try:
+        p = SimSettings.resolve(design, controller="open-loop", t_end=s.dt * m * -(-steps // m),
+                                Ts=s.dt * m, dt=s.dt, n_paths=PILOT_PATHS, seed=s.seed, model=s.model,
+                                friction=s.friction, scheme=s.scheme, step=s.step, progress=False, force=True)
+        res = _run(design, p, *_kernel_arrays(design, p))
+    except (DesignError, ValueError):
+        return 1.0
+    ds = res.ds
+    done = np.where(ds["status_code"].values == 0, p.t_end, ds["failure_time"].values)
+    base = float(np.sum(np.maximum(done, p.dt) / p.dt))
+    return max(1.0, float(ds["steps"].sum()) / base)
 
 
 def _settings(design: Design, settings: SimSettings | None, keywords: dict[str, Any]) -> SimSettings:
@@ -337,11 +378,14 @@ def _python_info(ctrl: PythonController) -> dict:
     feedforward = getattr(ctrl.law, "feedforward", True)
     return {"filter_dc_gain": ctrl.est.dc_gain,
             "loop_unique_for_all_inputs": loop_unique(ctrl.design, feedforward=feedforward)}
-def simulation_cost(design: Design, settings: SimSettings | None = None, **keywords: Any) -> RunCost:
+def simulation_cost(design: Design, settings: SimSettings | None = None, *, pilot: bool = True,
+                    **keywords: Any) -> RunCost:
     """Estimated cost of :func:`simulate` with these settings or keywords (the pre-flight, ``._preflight``).
 
     The settings are resolved exactly as :func:`simulate` resolves them (:meth:`SimSettings.resolve`:
-    the same base step for the same friction law, model, scheme and step control), and validated.
+    the same base step for the same friction law, model, scheme and step control), and validated;
+    the estimate is the one ``simulate`` checks (:func:`estimate`: with ``pilot``, a run estimated
+    above :data:`PILOT_ABOVE_SECONDS` has its step refinement measured by a short pilot run).
     ``validate`` and ``reproduce`` sum the costs of their runs and pass the sum to ``check_cost``.
     """
-    return _settings(design, settings, keywords).cost(design)
+    return estimate(design, _settings(design, settings, keywords), pilot=pilot)

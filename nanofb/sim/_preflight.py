@@ -6,12 +6,21 @@
 * memory: the six output arrays ``(n_paths, n_save)`` three times over (the
   result is assembled from copies), plus the window filter of the ``paper``
   estimators, ``T/Ts`` samples per path (``Ts = 1e-12 s`` asked for 745 GiB);
-* wall time: ``STEP_SECONDS`` per base step and path on each kernel thread,
-  plus ``SAMPLE_SECONDS + PATH_SAMPLE_SECONDS n_paths`` of Python per
-  controller sample (measured on this project's 2-core machine with the paper's
-  presets: 0.3-0.6 us per step, 40 us + 50-65 us per path per sample for the
-  ``paper`` estimator). The refinement of steps is not known in advance: the
-  estimate is a lower bound, and :class:`RunGuard` measures the real rate;
+* wall time: ``STEP_SECONDS`` per base step and path on each kernel thread (the
+  noise-averaged regime's step, a 97-node quadrature, ``COST_AVERAGED_STEP_S`` of
+  :mod:`._step_choice`), times the refinement (sub-steps per base step; 1 unless a
+  pilot measured it, :func:`nanofb.sim.simulation_cost`), plus ``RUN_SECONDS`` for the
+  set-up and the result, plus per controller sample: ``SAMPLE_SECONDS +
+  PATH_SAMPLE_SECONDS n_paths`` of Python for a Python controller (the slow path),
+  ``COMPILED_SAMPLE_SECONDS`` per path on each thread for a compiled one, which runs inside
+  the kernel (``WINDOW_SAMPLE_SECONDS`` for the window filter's, whose loop solve dominates).
+  Measured on this project's 2-core machine (``benchmarks/bench_preflight.py``, process CPU
+  time, which the other users of a shared machine do not inflate): 0.3-0.5 us per step,
+  40 us + 50-65 us per path per sample for the Python ``paper`` estimator, 40 us per path
+  per sample for the compiled one (6 to 40 us, depending on the design: the constant is their
+  geometric mean). Without the pilot the refinement is unknown and the
+  estimate a lower bound (``k_c = 1e6 N/m``: 13 sub-steps per base step; ``F_f2 = 1e3 nN``:
+  250); :class:`RunGuard` still measures the real rate;
 * travel in lattice periods ``(|x0| + v* t_end)/a``: beyond 1e10 periods the
   phase ``2 pi x/a`` of the lattice force keeps fewer than 6 digits.
 
@@ -34,16 +43,24 @@ import time
 from dataclasses import dataclass
 
 from .._config import CostError, cost_limits, progress_enabled
-from ._step_choice import StepChoice
+from ._step_choice import COST_AVERAGED_STEP_S, COST_STEP_S, StepChoice
 
 __all__ = ["RunCost", "run_cost", "check_cost", "default_stride", "RunGuard", "STEP_SECONDS",
-           "SAMPLE_SECONDS", "PATH_SAMPLE_SECONDS"]
+           "SAMPLE_SECONDS", "PATH_SAMPLE_SECONDS", "COMPILED_SAMPLE_SECONDS", "WINDOW_SAMPLE_SECONDS",
+           "RUN_SECONDS"]
 
 #: Wall time of one base step of one path on one kernel thread [s] (module notes).
-STEP_SECONDS = 0.5e-6
+STEP_SECONDS = COST_STEP_S
 #: Python time per controller sample [s], plus this much per path (module notes).
 SAMPLE_SECONDS = 40e-6
 PATH_SAMPLE_SECONDS = 50e-6
+#: A compiled controller's step and the measurement noise, per path and sample on one thread [s];
+#: the window filter's controllers (``paper``, ``paper-zoh``: the loop's root count and solve at
+#: each sample) take ``WINDOW_SAMPLE_SECONDS`` (both measured, ``benchmarks/bench_preflight.py``).
+COMPILED_SAMPLE_SECONDS = 0.3e-6
+WINDOW_SAMPLE_SECONDS = 15e-6
+#: Set-up and result of one run [s]: controller set-up, output arrays, dataset and provenance.
+RUN_SECONDS = 0.02
 #: Controllers that keep ``T/Ts`` filter samples per path.
 WINDOW_CONTROLLERS = frozenset({"paper", "paper-zoh"})
 
@@ -133,6 +150,7 @@ def run_cost(
     lattice_periods: float,
     compiled: bool = False,
     choice: StepChoice | None = None,
+    refinement: float = 1.0,
 ) -> RunCost:
     """Cost of one ensemble from its resolved settings (see the module notes).
 
@@ -153,6 +171,12 @@ def run_cost(
         Kernel threads.
     lattice_periods : float
         Travel ``(|x0| + v* t_end)/a``.
+    compiled : bool
+        Whether the controller runs compiled inside the kernel (else from Python at each sample).
+    choice : StepChoice or None
+        The step choice (its regime sets the cost of a step); ``None``: a plain step.
+    refinement : float
+        Steps taken per base step (measured by a pilot; 1: none known).
     """
     n_samples = t_end / Ts
     steps = n_paths * t_end / dt
@@ -162,7 +186,15 @@ def run_cost(
     memory = 3 * 6 * 8.0 * n_paths * n_save + 8.0 * window_samples * (n_paths + 1)
     cores = max(1, min(int(threads), int(n_paths)))
     calls = n_samples if feedback else n_save
-    seconds = steps * STEP_SECONDS / cores + calls * (SAMPLE_SECONDS + PATH_SAMPLE_SECONDS * n_paths)
+    averaged = choice is not None and choice.regime == "noise-averaged"
+    per_step = COST_AVERAGED_STEP_S if averaged else STEP_SECONDS
+    kernel = steps * max(1.0, refinement) * per_step
+    if compiled:
+        per_sample = WINDOW_SAMPLE_SECONDS if window_samples > 0 else COMPILED_SAMPLE_SECONDS
+        control = calls * n_paths * per_sample / cores
+    else:
+        control = calls * (SAMPLE_SECONDS + PATH_SAMPLE_SECONDS * n_paths)
+    seconds = RUN_SECONDS + kernel / cores + control
     return RunCost(label=label, n_paths=int(n_paths), samples_per_path=n_samples, base_steps=steps,
                    bytes=memory, seconds=seconds, lattice_periods=lattice_periods, dt=float(dt))
 

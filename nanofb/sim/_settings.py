@@ -289,8 +289,12 @@ class SimSettings:
         """Settings resolved from the same caller's arguments with ``keywords`` changed."""
         return SimSettings.resolve(design, **{**dict(self.keywords), **keywords})
 
-    def cost(self, design: Design) -> RunCost:
-        """Estimated cost of the run (:func:`~nanofb.sim._preflight.run_cost`), from these settings."""
+    def cost(self, design: Design, *, refinement: float = 1.0) -> RunCost:
+        """Estimated cost of the run (:func:`~nanofb.sim._preflight.run_cost`), from these settings.
+
+        ``refinement``: sub-steps per base step, when a pilot measured it
+        (:func:`~nanofb.sim.simulation_cost` does); 1 otherwise (a lower bound).
+        """
         window = design.controller.T / self.Ts if self.name.split("(", 1)[0] in WINDOW_CONTROLLERS else 0.0
         n = threads()
         travel = abs(design.initial.x0) + design.motion.v_star * self.t_end
@@ -299,7 +303,8 @@ class SimSettings:
                         stride=self.stride, window_samples=window, feedback=self.feedback,
                         compiled=self.compiled is not None,
                         threads=n if n is not None else numba.config.NUMBA_NUM_THREADS,
-                        lattice_periods=travel / design.true_plant().a, choice=self.choice)
+                        lattice_periods=travel / design.true_plant().a, choice=self.choice,
+                        refinement=refinement)
 
 
 def _feedback(entry: ControllerEntry, compiled: CompiledController | None) -> bool:

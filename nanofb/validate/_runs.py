@@ -10,7 +10,7 @@ import numpy as np
 from .._config import progress_enabled
 from .._inputs import InputError
 from .._params import Design
-from ..sim import MIN_STATIONARY_PATHS, RunCost, SimResult, SimSettings, check_cost, simulate
+from ..sim import MIN_STATIONARY_PATHS, RunCost, SimResult, SimSettings, check_cost, simulate, simulation_cost
 
 __all__ = ["RunSettings", "Runner", "output_interval"]
 
@@ -135,9 +135,10 @@ class Runner:
 
     def cost(self, design: Design, controller: str, *, n_paths: int | None = None, t_end: float | None = None,
              save_every: float | None = None) -> RunCost:
-        """Estimated cost of :meth:`run` with these arguments (:meth:`nanofb.sim.SimSettings.cost`)."""
-        return self.sim_settings(design, controller, n_paths=n_paths, t_end=t_end,
-                                 save_every=save_every).cost(design)
+        """Estimated cost of :meth:`run` with these arguments (:func:`nanofb.sim.simulation_cost` of its
+        :meth:`sim_settings`: the estimate ``simulate`` checks)."""
+        return simulation_cost(design, self.sim_settings(design, controller, n_paths=n_paths, t_end=t_end,
+                                                         save_every=save_every))
 
     def preflight(self, label: str, plan: list[tuple[Design, str]]) -> RunCost:
         """Refuse the planned runs together when their cost is absurd (unless ``settings.force``).

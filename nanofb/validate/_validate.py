@@ -19,6 +19,11 @@ defaults where the design has no ``[spec]``):
 
 The default duration is ``10 tau`` of the slowest closed-loop time constant ``tau`` (at most 20 s);
 a shorter ``t_end`` than ``5 tau`` is warned about (:attr:`ValidationResult.notes`).
+
+The runs go nominal first, then the corners, then the samples. A run whose every path failed ends
+the validation there (:attr:`ValidationResult.stopped` names that run and the time its first path
+failed): the design is refused, and the remaining runs, each as hopeless and often slower (a
+diverging path refines its steps until the kernel's work limit stops it), are not made.
 """
 
 from __future__ import annotations
@@ -278,6 +283,23 @@ def validate_design(
         sx = "unstable" if pred.sigma_x_sampled is None else f"{pred.sigma_x_sampled:.3g} nm"
         beside = (f"; linear prediction: sampled loop ({pred.estimator}) {sx}, continuous "
                   f"{pred.sigma_x_continuous:.3g} nm")
+    conds, stopped = _judge_runs(runner, designs, entry, spec, lim_m, lim_s, beside)
+    check = CheckResult(
+        design=design.name, conditions=tuple(conds), margin=1.0, travel=design.motion.v_star * t_end * 1e-9
+    )
+    return ValidationResult(check=check, runs=runner.log, corners=len(box), samples=len(inside),
+                            t_end=float(t_end), prediction=pred, notes=tuple(notes), robust=robust,
+                            stopped=stopped)
+
+
+def _judge_runs(runner: Runner, designs: list[Design], entry: Any, spec: Any, lim_m: float, lim_s: float,
+                beside: str) -> tuple[list[Condition], str]:
+    """Run each design (the nominal first) and judge it; stop at the first run whose every path failed.
+
+    Returns the conditions and, when it stopped early, the line saying so (else ``""``).
+    """
+    nominal = designs[0]
+    name = getattr(entry, "name", entry)
     conds: list[Condition] = []
     stopped = ""
     for i, d in enumerate(designs):
@@ -323,12 +345,7 @@ def validate_design(
                     f"noise-dominated (noise floor {slip.noise_floor:.3g} v*)",
                 )
             )
-    check = CheckResult(
-        design=design.name, conditions=tuple(conds), margin=1.0, travel=design.motion.v_star * t_end * 1e-9
-    )
-    return ValidationResult(check=check, runs=runner.log, corners=len(box), samples=len(inside),
-                            t_end=float(t_end), prediction=pred, notes=tuple(notes), robust=robust,
-                            stopped=stopped)
+    return conds, stopped
 
 
 def _stop_note(res: Any, design: Design, index: int, n_runs: int) -> str:
