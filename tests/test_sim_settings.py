@@ -75,11 +75,11 @@ def test_simulate_with_settings_equals_simulate_with_keywords():
 def test_validation_stops_when_every_path_of_a_run_diverged():
     """``ideal`` passes the true position to a loop that the paper's noise throws off (docs/simulator.md)."""
     d = PRESETS["paper-uncertain"]
-    r = validate_design(d, controller="ideal", n_paths=3, t_end=0.2, progress=False, samples=2, max_corners=4)
+    r = validate_design(d, controller="ideal", n_paths=3, t_end=0.2, progress=False, samples=1, max_corners=2)
     assert not r.all_passed
     assert len(r.runs) == 1 and [c.name for c in r.check.conditions] == ["no_divergence"]
     assert r.stopped.startswith("stopped early: every path of 'paper-uncertain' (the nominal plant) failed")
-    assert "diverged" in r.stopped and "6 further runs not made" in r.stopped
+    assert "diverged" in r.stopped and "3 further runs not made" in r.stopped
     assert r.stopped in r.summary_line() and r.to_dict()["stopped"] == r.stopped
 
 

@@ -33,7 +33,7 @@ from ._kernel import (
     advance_serial,
     workspace,
 )
-from ._preflight import RunCost, RunGuard, check_cost
+from ._preflight import RUN_SECONDS, RunCost, RunGuard, check_cost
 from ._result import SimResult, build_dataset
 from ._settings import SimSettings
 from ._step_choice import default_dt
@@ -73,8 +73,10 @@ __all__ = ["simulate", "default_dt", "simulation_cost", "SimSettings"]
 _PARALLEL_MIN_STEPS = 200
 #: Progress-bar updates per compiled run (the block size never changes the results).
 _BLOCKS = 100
-#: Estimated seconds above which the pre-flight measures the step refinement with a pilot run.
-PILOT_ABOVE_SECONDS = 0.05
+#: Estimated seconds of integration (beyond the fixed ``RUN_SECONDS``) above which the pre-flight
+#: measures the step refinement with a pilot run: the refinement can make a run estimated at
+#: 0.02 s take 3 s (``benchmarks/bench_preflight.py``), and the pilot is at most a quarter of a path.
+PILOT_ABOVE_SECONDS = 0.002
 #: Base steps per path of the pilot (at most; at most a quarter of one path of the run), and its paths.
 PILOT_STEPS = 20000
 PILOT_PATHS = 2
@@ -197,7 +199,7 @@ def estimate(design: Design, s: SimSettings, *, pilot: bool = True) -> RunCost:
     ``benchmarks/bench_preflight.py``).
     """
     cost = s.cost(design)
-    if not pilot or not PILOT_ABOVE_SECONDS < cost.seconds <= cost_limits()["max_run_seconds"]:
+    if not pilot or not RUN_SECONDS + PILOT_ABOVE_SECONDS < cost.seconds <= cost_limits()["max_run_seconds"]:
         return cost
     return s.cost(design, refinement=pilot_refinement(design, s))
 

@@ -60,7 +60,7 @@ PATH_SAMPLE_SECONDS = 50e-6
 COMPILED_SAMPLE_SECONDS = 0.3e-6
 WINDOW_SAMPLE_SECONDS = 15e-6
 #: Set-up and result of one run [s]: controller set-up, output arrays, dataset and provenance.
-RUN_SECONDS = 0.02
+RUN_SECONDS = 0.01
 #: Controllers that keep ``T/Ts`` filter samples per path.
 WINDOW_CONTROLLERS = frozenset({"paper", "paper-zoh"})
 
