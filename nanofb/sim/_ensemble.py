@@ -138,10 +138,9 @@ def simulate(design: Design, settings: SimSettings | None = None, **keywords: An
         with the same ``brownian_dt`` and seed follow the same Brownian path,
         whatever their ``dt`` (used for strong convergence).
     first_path : int
-        Index of the first simulated path in the seed's path streams: path ``i``
-        of ``simulate(..., n_paths=n, first_path=f)`` is path ``f + i`` of
-        ``simulate(..., n_paths=f + n)``, bit for bit. Ensembles are split into
-        chunks this way (:mod:`nanofb.sim` with a Dask scheduler).
+        Index of the first path in the seed's path streams: path ``i`` of ``simulate(...,
+        n_paths=n, first_path=f)`` is path ``f + i`` of ``simulate(..., n_paths=f + n)``, bit for
+        bit (how a Dask scheduler splits an ensemble into chunks).
     scheduler : str, distributed.Client or None
         Run the paths as Dask tasks (``nanofb[dask]``, ``docs/scaling.md``): ``"local"`` or
         ``"local:N"`` (a ``LocalCluster`` of N worker processes, default one per core),
@@ -180,6 +179,8 @@ def simulate(design: Design, settings: SimSettings | None = None, **keywords: An
         from ._dask import simulate_distributed  # Dask is optional and heavy: only when asked for
 
         options = {k: v for k, v in s.keywords if k not in ("scheduler", "chunk_paths")}
+        if options.get("controller") is None:  # the design's choice, as resolved here
+            options["controller"] = s.controller
         return simulate_distributed(design, scheduler=s.scheduler, chunk_paths=s.chunk_paths, **options)
     if progress_enabled(s.progress):
         print(s.choice.line(), file=sys.stderr)

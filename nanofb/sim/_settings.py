@@ -118,8 +118,10 @@ class SimSettings:
         Output interval [s] as asked (``None``: :func:`default_stride`).
     choice : StepChoice
         Why ``dt`` is what it is (regime, time scales).
-    progress, force : bool
-        Progress bars; run past the cost limits.
+    progress : bool or None
+        Progress bars (``None``: the configured default, :func:`nanofb._config.progress_enabled`).
+    force : bool
+        Run past the cost limits.
     scheduler : str, distributed.Client or None
         Dask scheduler of the paths (``None``: in process).
     chunk_paths : int or None
@@ -150,7 +152,7 @@ class SimSettings:
     brownian_dt: float | None = None
     save_every: float | None = None
     choice: StepChoice
-    progress: bool = True
+    progress: bool | None = True
     force: bool = False
     scheduler: Any = None
     chunk_paths: int | None = None
@@ -217,7 +219,7 @@ class SimSettings:
         friction: str = "smooth",
         save_every: Any = None,
         Ts: Any = None,
-        progress: bool = True,
+        progress: bool | None = True,
         scheme: str = "exponential",
         step: StepControl | None = None,
         brownian_dt: Any = None,
@@ -262,7 +264,7 @@ class SimSettings:
                              threads=None)
         return cls(controller=entry, compiled=compiled, Ts=Ts_s, dt=choice.dt, t_end=t_end_s, n_paths=n_paths,
                    seed=seed, first_path=first_path, model=model, friction=friction, scheme=scheme, step=step,
-                   brownian_dt=bdt_s, save_every=save_s, choice=choice, progress=bool(progress),
+                   brownian_dt=bdt_s, save_every=save_s, choice=choice, progress=progress,
                    force=bool(force), scheduler=scheduler, chunk_paths=chunk_paths,
                    keywords=tuple(keywords.items()))
 
