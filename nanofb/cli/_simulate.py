@@ -65,7 +65,9 @@ def register(subparsers) -> None:
     )
     p.add_argument("design", help="design TOML file or preset:NAME")
     known = "{known} (default %(default)s)"
-    p.add_argument("--controller", default="paper", help=_RegistryHelp(known, "CONTROLLERS"))
+    p.add_argument("--controller", default=None,
+                   help=_RegistryHelp("{known} (default: the design's controller.estimator, with its "
+                                      "options; paper when the design chooses none)", "CONTROLLERS"))
     p.add_argument("--paths", type=_positive(int), default=20, help="number of paths (default 20)")
     p.add_argument("--t-end", type=_positive(float), default=20.0, help="duration [s] (default 20)")
     p.add_argument("--seed", type=_seed, default=0, help="seed (default 0)")

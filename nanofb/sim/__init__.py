@@ -60,6 +60,7 @@ from ._result import NETCDF_ENGINE as NETCDF_ENGINE
 from ._result import REASONS as REASONS
 from ._result import SimPlot as SimPlot
 from ._result import SimResult as SimResult
+from ._settings import SimSettings as SimSettings
 from ._step_choice import default_dt as default_dt
 
 __all__ = [
@@ -67,6 +68,7 @@ __all__ = [
     "LP_A", "LP_F2", "LP_FMEAN", "LP_K", "LP_KC", "LP_KI", "LP_KX", "LP_TS", "LP_VS", "root_constants",
     "simulate",
     "simulation_cost",
+    "SimSettings",
     "check_cost",
     "RunCost",
     "caching_disabled",

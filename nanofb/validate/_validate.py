@@ -19,6 +19,11 @@ defaults where the design has no ``[spec]``):
 
 The default duration is ``10 tau`` of the slowest closed-loop time constant ``tau`` (at most 20 s);
 a shorter ``t_end`` than ``5 tau`` is warned about (:attr:`ValidationResult.notes`).
+
+The runs go nominal first, then the corners, then the samples. A run whose every path failed ends
+the validation there (:attr:`ValidationResult.stopped` names that run and the time its first path
+failed): the design is refused, and the remaining runs, each as hopeless and often slower (a
+diverging path refines its steps until the kernel's work limit stops it), are not made.
 """
 
 from __future__ import annotations
@@ -58,6 +63,7 @@ class ValidationResult:
     prediction: SpecPrediction | None = None
     notes: tuple[str, ...] = ()
     robust: bool = False
+    stopped: str = ""
 
     @property
     def all_passed(self) -> bool:
@@ -77,12 +83,15 @@ class ValidationResult:
         d["t_end_s"] = self.t_end
         d["prediction"] = None if self.prediction is None else self.prediction.to_dict()
         d["notes"] = list(self.notes)
+        d["stopped"] = self.stopped or None
         d["runs"] = self.runs
         return d
 
     def summary_line(self) -> str:
         """One line: the verdict, and the uncertainty runs only for a robust spec."""
         verdict = "VALIDATED" if self.all_passed else "NOT validated"
+        if self.stopped:
+            return f"{verdict}: {self.stopped} (t_end = {self.t_end:.6g} s)"
         if not self.robust:
             return f"{verdict} against the spec (nominal plant, t_end = {self.t_end:.6g} s)"
         return (f"{verdict} against the spec on the nominal plant, {self.corners} uncertainty corners and "
@@ -336,7 +345,6 @@ def validate_design(
     nominal = design.nominal()
     Ts = design.controller.sample_period
     entry = design_controller(**design.controller.choice()) if controller is None else controller
-    name = getattr(entry, "name", entry)
     notes: list[str] = []
     pred = _prediction(design, nominal, entry, controller, notes)
     t_end = _duration(t_end, nominal, Ts, pred, notes)
@@ -358,8 +366,27 @@ def validate_design(
         sx = "unstable" if pred.sigma_x_sampled is None else f"{pred.sigma_x_sampled:.3g} nm"
         beside = (f"; linear prediction: sampled loop ({pred.estimator}) {sx}, continuous "
                   f"{pred.sigma_x_continuous:.3g} nm")
+    conds, stopped = _judge_runs(runner, designs, entry, spec, lim_m, lim_s, beside, notes)
+    check = CheckResult(
+        design=design.name, conditions=tuple(conds), margin=1.0, travel=design.motion.v_star * t_end * 1e-9
+    )
+    return ValidationResult(check=check, runs=runner.log, corners=len(box), samples=len(inside),
+                            t_end=float(t_end), prediction=pred, notes=tuple(notes), robust=robust,
+                            stopped=stopped)
+
+
+def _judge_runs(runner: Runner, designs: list[Design], entry: Any, spec: Any, lim_m: float, lim_s: float,
+                beside: str, notes: list[str]) -> tuple[list[Condition], str]:
+    """Run each design (the nominal first) and judge it; stop at the first run whose every path failed.
+
+    Returns the conditions and, when it stopped early, the line saying so (else ``""``); a note on
+    the nominal run's friction law is appended to ``notes``.
+    """
+    nominal = designs[0]
+    name = getattr(entry, "name", entry)
     conds: list[Condition] = []
-    for d in designs:
+    stopped = ""
+    for i, d in enumerate(designs):
         tag = "" if d is nominal else f"@{d.name.split('[', 1)[-1].rstrip(']')}"
         res = runner.run(d, entry)
         if d is nominal:
@@ -367,9 +394,18 @@ def validate_design(
             if note is not None:
                 notes.append(note)
         conds += _run_conditions(d, res, tag, name, spec, (lim_m, lim_s), beside if d is nominal else "")
-    check = CheckResult(
-        design=design.name, conditions=tuple(conds), margin=1.0, travel=design.motion.v_star * t_end * 1e-9
-    )
-    return ValidationResult(check=check, runs=runner.log, corners=len(box), samples=len(inside),
-                            t_end=float(t_end), prediction=pred, notes=tuple(notes), robust=robust)
+        if res.n_ok == 0:  # every path failed: the design is refused, the other runs would say no more
+            stopped = _stop_note(res, d, i, len(designs))
+            break
+    return conds, stopped
+
+
+def _stop_note(res: Any, design: Design, index: int, n_runs: int) -> str:
+    """The line of a validation stopped early: which run diverged, when its first path failed."""
+    t = res.ds["failure_time"].values
+    first = float(np.nanmin(t)) if np.isfinite(t).any() else math.nan
+    which = "the nominal plant" if index == 0 else f"run {index + 1} of {n_runs}"
+    left = n_runs - index - 1
+    return (f"stopped early: every path of {design.name!r} ({which}) failed ({res.status_counts()}; the "
+            f"first at t = {first:.3g} s); {left} further run{'s' if left != 1 else ''} not made")
 
