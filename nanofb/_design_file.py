@@ -209,11 +209,14 @@ def _from_dict(doc: dict[str, Any], default_name: str) -> Design:
         if sec not in parsed:
             continue
         values = parsed[sec]
+        names = {f.name for f in fields(cls)}
         for base, alt, val in given[sec]:
             missing = [n for n in alt.needs if n not in context]
             if missing:
                 raise DesignError(f"{sec}.{alt.name}", f"needs {', '.join(missing)} in the file")
             values[base.name] = alt.to_base(val, context)  # "0.1" squares to 0.01, not 0.010000000000000002
+            if alt.name in names:  # an alias the dataclass keeps as given (plant.temperature)
+                values[alt.name] = val
         required = [
             f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING
         ]
@@ -302,13 +305,15 @@ def design_to_toml(design: Design, comment: str | None = None) -> str:
         "initial": design.initial,
         "spec": design.spec,
     }
-    defaults = {"controller": {"estimator": "paper", "feedforward": True}}
+    defaults = {"controller": {"estimator": "paper", "feedforward": True}, "plant": {"friction": "smooth"}}
     for sec, obj in sections.items():
         if obj is None:
             continue
         skip = defaults.get(sec, {})
         doc[sec] = {key: _fmt(value, key) for key, value in asdict(obj).items()
                     if value is not None and not (key in skip and skip[key] == value)}
+        if sec == "plant" and design.plant.temperature is not None:
+            del doc[sec]["D_xi"]  # it follows from the temperature
     head = [_comment_line(c) for c in comment.splitlines()] if comment else []
     text = "\n".join(head + [""] if head else []) + tomli_w.dumps(doc)
     back = loads_design(text, "<written design>")

@@ -175,7 +175,11 @@ def example_toml(design: Design, *, description: str | None = None) -> str:
     ]
     if note:
         lines.append(f"description = {json.dumps(note)}")
-    lines += ["", "[plant]"] + _section_lines(design.plant, "plant")
+    plant = _section_lines(design.plant, "plant")
+    if design.plant.temperature is not None:  # the temperature instead of the D_xi it gives
+        plant = [f'temperature = "{_number(design.plant.temperature)} K"' if ln.split(" = ")[0] in (
+            "D_xi", "sqrt_D_xi") else ln for ln in plant]
+    lines += ["", "[plant]"] + plant
     lines += ["", "[motion]", f'v_star = "{_number(design.motion.v_star)} {FILE_UNITS["v_star"]}"']
     lines += ["", "[controller]"]
     c = design.controller

@@ -257,11 +257,46 @@ def _times_a(value: float, context: Mapping[str, float]) -> float:
     return float(value) * context["a"]
 
 
-def _noise(name: str, meaning: str) -> Key:
+#: Boltzmann's constant in the internal units, nN nm/K (1.380649e-23 J/K exactly, 1 J = 1e18 nN nm).
+K_B = 1.380649e-5
+
+
+def _thermal(value: float, context: Mapping[str, float]) -> float:
+    """Fluctuation-dissipation at the sliding velocity: ``D_xi = 2 k_B T F'(v*)``, ``F' = F_f1/v*``."""
+    return 2.0 * K_B * value * context["F_f1"] / context["v_star"]
+
+
+def _noise(name: str, meaning: str, *extra: Alias) -> Key:
     root = Alias(f"sqrt_{name}", _NOISE_ROOT, _NOISE_ROOT, "force * time**0.5",
                  f"square root of {name}", _square)
     return Key("plant", name, meaning, "nN**2*s", "nN**2*s", "force**2 * time", (0.0, 1e6),
-               "nonnegative", aliases=(root,))
+               "nonnegative", aliases=(root, *extra))
+
+
+def _half_square(value: float, context: Mapping[str, float]) -> float:
+    """A one-sided force noise density (datasheet) as the two-sided strength: ``D_eta = ASD**2/2``."""
+    return value * value / 2.0
+
+
+def _deflection(value: float, context: Mapping[str, float]) -> float:
+    """A one-sided deflection noise density read as force through the plant's ``k_c``."""
+    force = context["k_c"] * value
+    return force * force / 2.0
+
+
+#: ``[plant] force_noise_asd``, ``deflection_noise_asd``: the sensor noise as a datasheet gives it.
+SENSOR_ASD = (
+    Alias("force_noise_asd", "nN*s**0.5", "nN/Hz**0.5", "force / frequency**0.5",
+          "one-sided force noise density of the sensor: D_eta = ASD**2/2", _half_square),
+    Alias("deflection_noise_asd", "nm*s**0.5", "nm/Hz**0.5", "length / frequency**0.5",
+          "one-sided deflection noise density: D_eta = (k_c ASD)**2/2", _deflection, "nonnegative",
+          ("k_c",)),
+)
+
+#: ``[plant] temperature``: the tip's temperature, D_xi by fluctuation-dissipation (linear friction only).
+TEMPERATURE = Alias("temperature", "K", "K", "temperature",
+                    "tip temperature: D_xi = 2 k_B T F_f1/v* (fluctuation-dissipation, friction linear "
+                    "about v*; needs friction = \"linear\")", _thermal, "positive", ("F_f1", "v_star"))
 
 
 def _gain(name: str, meaning: str, unit: str, file_unit: str, dimension: str, rng: tuple[float, float],
@@ -298,8 +333,11 @@ _PLANT: tuple[Key, ...] = (
         "nonnegative"),
     Key("plant", "v_1", "friction reference velocity", "nm/s", "nm/s", "velocity", (1e-9, 1e9), "positive"),
     Key("plant", "a", "lattice constant", "nm", "nm", "length", (1e-3, 1e3), "positive"),
-    _noise("D_xi", "thermal noise strength, E xi(t) xi(t') = D_xi delta(t - t')"),
-    _noise("D_eta", "force measurement noise strength (the paper gives none)"),
+    _noise("D_xi", "thermal noise strength, E xi(t) xi(t') = D_xi delta(t - t')", TEMPERATURE),
+    _noise("D_eta", "force measurement noise strength (the paper gives none)", *SENSOR_ASD),
+    Key("plant", "friction", "friction law of the instantaneous velocity: smooth (the log law regularized "
+        "at v = 0), paper (the log law, v > 0), linear (the log law linearized at v*)", kind="choice",
+        choices=("smooth", "paper", "linear")),
 )
 #: Plant parameters the ``[uncertainty]`` section offsets (``D<name>``, true = nominal + offset).
 PERTURBED_KEYS: tuple[str, ...] = ("k_c", "F_f0", "F_f1", "F_f2", "v_1", "a")

@@ -35,6 +35,11 @@ kept in :attr:`ValidationResult.notes`.
 
 The default duration is ``10 tau`` of the slowest closed-loop time constant ``tau`` (at most 20 s);
 a shorter ``t_end`` than ``5 tau`` is warned about (:attr:`ValidationResult.notes`).
+
+The runs go nominal first, then the corners, then the samples. A run whose every path failed ends
+the validation there (:attr:`ValidationResult.stopped` names that run and the time its first path
+failed): the design is refused, and the remaining runs, each as hopeless and often slower (a
+diverging path refines its steps until the kernel's work limit stops it), are not made.
 """
 
 from __future__ import annotations
@@ -74,6 +79,7 @@ __all__ = ["ValidationResult", "validate_design", "box_corners", "box_samples", 
 _POSITION_PASSING = ("ideal", "analysis")
 
 
+
 _SRC = "nanofb: nanofb/validate/_validate.py"
 
 
@@ -91,6 +97,7 @@ class ValidationResult:
     robust: bool = False
     slips: tuple[tuple[str, PathSlips], ...] = ()
     calibration_offsets: tuple[tuple[str, float], ...] = ()
+    stopped: str = ""
 
     @property
     def all_passed(self) -> bool:
@@ -112,12 +119,15 @@ class ValidationResult:
         d["notes"] = list(self.notes)
         d["slips"] = {name: s.to_dict() for name, s in self.slips}
         d["calibration_offsets_nm"] = dict(self.calibration_offsets)
+        d["stopped"] = self.stopped or None
         d["runs"] = self.runs
         return d
 
     def summary_line(self) -> str:
         """One line: the verdict, and the uncertainty runs only for a robust spec."""
         verdict = "VALIDATED" if self.all_passed else "NOT validated"
+        if self.stopped:
+            return f"{verdict}: {self.stopped} (t_end = {self.t_end:.6g} s)"
         if not self.robust:
             return f"{verdict} against the spec (nominal plant, t_end = {self.t_end:.6g} s)"
         return (f"{verdict} against the spec on the nominal plant, {self.corners} uncertainty corners and "
@@ -241,6 +251,25 @@ def _hot_tip_hint(design: Design, controller: str) -> str:
             "(k_x > k_c, nanofb.analysis.settled_loop_map)")
 
 
+def _friction_note(design: Design, failed: int, n_paths: int) -> str | None:
+    """Why paths diverge under a nonlinear friction law on a hot tip, in one line (or ``None``).
+
+    The log law (``smooth``/``paper``) applied to the instantaneous velocity of a thermal tip whose
+    velocity spread ``sigma_v = sqrt(D_xi v*/(2 F_f1 m))`` exceeds ``v*/3`` gives little damping at high
+    speed and a Coulomb-like reversal near ``v = 0``: the tip runs hot (docs/design.md).
+    """
+    p = design.plant
+    if not failed or p.friction == "linear":
+        return None
+    sigma_v = math.sqrt(p.D_xi * design.motion.v_star / (2.0 * p.F_f1 * p.m))
+    if 3.0 * sigma_v < design.motion.v_star:
+        return None
+    return (f"{failed} of {n_paths} paths diverged under the {p.friction!r} friction law: the thermal "
+            f"sigma_v = {sigma_v:.3g} nm/s > v*/3 = {design.motion.v_star / 3:.3g} nm/s visits velocities "
+            "where the log law is far from linear (a hot tip); friction = \"linear\" is the tip with "
+            "friction linear about v* (fluctuation-dissipation consistent)")
+
+
 def _cond(name, passed, lhs, rhs, unit, desc, relation="<") -> Condition:
     ratio = lhs / rhs if rhs not in (0, 0.0) else math.inf
     return Condition(
@@ -284,6 +313,7 @@ def _run_conditions(d: Design, res: SimResult, tag: str, name: str, spec: Spec, 
     text for the sigma_x row (of the nominal plant's run); ``found`` collects the run's per-path
     slip measures, calibration offset and its note.
     """
+
     lim_m, lim_s = limits
     conds: list[Condition] = []
     failed = res.ds.attrs["n_paths"] - res.n_ok
@@ -338,6 +368,8 @@ class _Found:
     notes: list[str]
     slips: list[tuple[str, PathSlips]] = field(default_factory=list)
     offsets: list[tuple[str, float]] = field(default_factory=list)
+
+
 
 
 
@@ -445,7 +477,6 @@ def validate_design(
     nominal = design.nominal()
     Ts = design.controller.sample_period
     entry = design_controller(**design.controller.choice()) if controller is None else controller
-    name = getattr(entry, "name", entry)
     notes: list[str] = []
     pred = _prediction(design, nominal, entry, controller, notes)
     t_end = _duration(t_end, nominal, Ts, pred, notes)
@@ -460,7 +491,8 @@ def validate_design(
     if not t_end / 2 > 9.0 * w / 8.0:
         raise InputError("t_end", f"must exceed {9.0 * w / 4.0:.3g} s: the stick-slip criterion needs the "
                          f"second half of the run longer than 9/8 of its window a/(4 v*) = {w:.3g} s")
-    conds = _before_runs(design, nominal, runner, [(d, entry) for d in designs], name, robust, t_end, notes)
+    plan = [(d, entry) for d in designs]
+    conds = _before_runs(design, nominal, runner, plan, getattr(entry, "name", entry), robust, t_end, notes)
     found = _Found(notes)
     lim_m, lim_s = spec.mean_error_limit(design), spec.sigma_x_limit(design)
     beside = ""
@@ -468,16 +500,51 @@ def validate_design(
         sx = "unstable" if pred.sigma_x_sampled is None else f"{pred.sigma_x_sampled:.3g} nm"
         beside = (f"; linear prediction: sampled loop ({pred.estimator}) {sx}, continuous "
                   f"{pred.sigma_x_continuous:.3g} nm")
-    for d in designs:
-        tag = "" if d is nominal else f"@{d.name.split('[', 1)[-1].rstrip(']')}"
-        conds += _run_conditions(d, runner.run(d, entry), tag, name, spec, (lim_m, lim_s),
-                                 beside if d is nominal else "", found)
+    judged, stopped = _judge_runs(runner, designs, entry, spec, lim_m, lim_s, beside, notes, found)
+    conds += judged
     check = CheckResult(
         design=design.name, conditions=tuple(conds), margin=1.0, travel=design.motion.v_star * t_end * 1e-9
     )
     return ValidationResult(check=check, runs=runner.log, corners=len(box), samples=len(inside),
                             t_end=float(t_end), prediction=pred, notes=tuple(notes), robust=robust,
-                            slips=tuple(found.slips), calibration_offsets=tuple(found.offsets))
+                            stopped=stopped, slips=tuple(found.slips),
+                            calibration_offsets=tuple(found.offsets))
+
+
+def _judge_runs(runner: Runner, designs: list[Design], entry: Any, spec: Any, lim_m: float, lim_s: float,
+                beside: str, notes: list[str], found: _Found) -> tuple[list[Condition], str]:
+    """Run each design (the nominal first) and judge it; stop at the first run whose every path failed.
+
+    Returns the conditions and, when it stopped early, the line saying so (else ``""``); a note on
+    the nominal run's friction law is appended to ``notes``.
+    """
+    nominal = designs[0]
+    name = getattr(entry, "name", entry)
+    conds: list[Condition] = []
+    stopped = ""
+    for i, d in enumerate(designs):
+        tag = "" if d is nominal else f"@{d.name.split('[', 1)[-1].rstrip(']')}"
+        res = runner.run(d, entry)
+        if d is nominal:
+            note = _friction_note(d, res.ds.attrs["n_paths"] - res.n_ok, int(res.ds.attrs["n_paths"]))
+            if note is not None:
+                notes.append(note)
+        conds += _run_conditions(d, res, tag, name, spec, (lim_m, lim_s), beside if d is nominal else "",
+                                 found)
+        if res.n_ok == 0:  # every path failed: the design is refused, the other runs would say no more
+            stopped = _stop_note(res, d, i, len(designs))
+            break
+    return conds, stopped
+
+
+def _stop_note(res: Any, design: Design, index: int, n_runs: int) -> str:
+    """The line of a validation stopped early: which run diverged, when its first path failed."""
+    t = res.ds["failure_time"].values
+    first = float(np.nanmin(t)) if np.isfinite(t).any() else math.nan
+    which = "the nominal plant" if index == 0 else f"run {index + 1} of {n_runs}"
+    left = n_runs - index - 1
+    return (f"stopped early: every path of {design.name!r} ({which}) failed ({res.status_counts()}; the "
+            f"first at t = {first:.3g} s); {left} further run{'s' if left != 1 else ''} not made")
 
 
 def _run_note(name: str, err: float, off: float, ps: PathSlips) -> str:
