@@ -197,8 +197,9 @@ def calibration_offset(design: Design, controller: str | None = None) -> float:
     through the force removes it. ``F_f(v*) = F_f0 + F_f1 ln(v*/v_1)`` of the true plant. Zero for
     a controller that passes the true position (``ideal``, ``analysis``).
 
-    The same first-order formula is derived symbolically on the physics side
-    (``nanofb/symbolic/_calibration.py``); it is computed here from it directly.
+    It is the mean part of the derived ``xhat - x = -delta (F + F_f2 sin(2 pi x/a))``,
+    ``delta = Dk_c/(k_c k_c,true)`` (:func:`nanofb.symbolic.calibration_exprs`, ``"offset"``;
+    ``eps/k_c,true = delta``), written out here in closed form.
     """
     if controller in _POSITION_PASSING or design.uncertainty is None or design.uncertainty.Dk_c == 0:
         return 0.0
