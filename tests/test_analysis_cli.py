@@ -51,16 +51,30 @@ def test_region_bad_design_file(tmp_path, capsys):
 
 def test_design_writes_a_file_that_check_accepts(tmp_path, capsys):
     out = tmp_path / "designed.toml"
+    rc = main(["design", "examples/weak-noise-quiet-design.toml", "-o", str(out), "--objective", "variance",
+               "--bounds", "k_x:1:1e6", "--bounds", "k_I:1:1e4", "--json", "--no-progress"])
+    doc = json.loads(capsys.readouterr().out)
+    assert rc == 0 and doc["success"]
+    assert main(["check", str(out)]) == 0  # the written design passes the gate, sampled loop included
+    c = check_design(load_design(out))
+    assert c.all_passed and c["sampled_loop_stable"].lhs < 1.0
+    # the continuous optimum k_x = 1e6 N/m (variance falls with k_x) is sampled-unstable: screened out
+    assert doc["gains"]["k_x"] < 1e6
+    assert not check_design(load_design(out).with_gains(k_x=1e6))["sampled_loop_stable"].passed
+
+
+def test_design_names_the_sampled_conditions_it_cannot_meet(tmp_path, capsys):
+    """paper-feedback: the window filter at Ts = 1 ms is sampled-unstable at every gain of the box."""
+    out = tmp_path / "designed.toml"
     rc = main(["design", "preset:paper-feedback", "-o", str(out), "--bounds", "k_x:0:3000",
                "--bounds", "k_I:1e-3:1e10", "--json", "--no-progress"])
     doc = json.loads(capsys.readouterr().out)
-    assert rc == 0 and doc["success"]
-    d = load_design(out)
-    c = check_design(d)
-    for cond in doc["conditions"]:
-        if cond["adjustable"]:
-            assert c[cond["name"]].passed
-    assert not c["weak_noise_velocity"].passed  # fixed by the plant, reported as such
+    assert rc == 1 and not doc["success"]
+    unmet = {x["name"] for x in doc["conditions"] if x["adjustable"] and not x["passed"]}
+    assert unmet == {"sampled_loop_stable", "settled_loop_map_stable"}
+    assert "sampled_loop_stable" in doc["message"]
+    c = check_design(load_design(out))
+    assert {x.name for x in c.failed} >= unmet | {"weak_noise_velocity"}  # what nanofb check says
     assert any(x["name"] == "weak_noise_velocity" and x["need"] for x in doc["conditions"])
 
 

@@ -24,14 +24,21 @@ def margin_design():
     return design_gains(FEEDBACK, bounds=BOUNDS, n_grid=11, progress=False)
 
 
+#: The sampled loop of paper-feedback (window filter, Ts = 1 ms, hot tip) is unstable at every gain
+#: of the box (radius 3.09: the feed-forward's held lattice curvature); the search cannot meet it
+SAMPLED = {"sampled_loop_stable", "settled_loop_map_stable"}
+
+
 def test_margin_design_passes_every_adjustable_condition(margin_design):
     r = margin_design
-    assert r.success
+    assert {m.name for m in r.unmet} == SAMPLED and not r.success  # named, never presented as met
+    assert all(n in r.message for n in SAMPLED)
     full = check_design(r.design)
+    assert r.check.conditions == full.conditions  # judged by the gate itself
     adjustable = {m.name for m in r.margins if m.adjustable}
     assert {"kI_nominal", "estimator_loop_well_posed", "weak_noise_position"} <= adjustable
     for c in full.conditions:
-        if c.name in adjustable:
+        if c.name in adjustable - SAMPLED:
             assert c.passed, c.name
     # the starting gains fail the estimator-loop condition; the design fixes it
     assert not check_design(FEEDBACK)["estimator_loop_well_posed"].passed
@@ -51,13 +58,13 @@ def test_plant_fixed_condition_reported_with_what_it_needs(margin_design):
 def test_margin_is_maximal_on_a_finer_check(margin_design):
     """No point of an independent random sample of the box has a larger smallest margin."""
     r = margin_design
-    adjustable = [m.name for m in r.margins if m.adjustable]
-    best = min(m.margin for m in r.margins if m.adjustable)
+    adjustable = [m.name for m in r.margins if m.adjustable and m.name not in SAMPLED]
+    best = min(m.margin for m in r.margins if m.name in adjustable)
     rng = np.random.default_rng(4)
     for _ in range(30):
         kx = rng.uniform(*BOUNDS["k_x"])
         kI = 10 ** rng.uniform(-3, 10)
-        c = check_design(FEEDBACK.with_gains(k_x=kx, k_I=kI))
+        c = check_design(FEEDBACK.with_gains(k_x=kx, k_I=kI), sampled=False)
         worst = min(margin_decades(x.lhs, x.rhs, x.relation, 10.0)
                     for x in c.conditions if x.name in adjustable)
         assert worst <= best + 1e-9
@@ -66,7 +73,8 @@ def test_margin_is_maximal_on_a_finer_check(margin_design):
 def test_variance_objective():
     r = design_gains(FEEDBACK, objective="variance", bounds={"k_x": (400.0, 800.0), "k_I": (1.0, 1e3)},
                      n_grid=7, progress=False)
-    assert r.success and r.gains["k_x"] == pytest.approx(800.0, rel=1e-6)   # V_x falls with k_x
+    assert {m.name for m in r.unmet} == SAMPLED  # the continuous ones pass
+    assert r.gains["k_x"] == pytest.approx(800.0, rel=1e-6)   # V_x falls with k_x
     v = r.design.values()
     den = v["F_f1"] * (v["k_c"] + v["k_x"]) - v["k_I"] * v["m"] * v["v_star"]
     exact = v["D_xi"] * v["v_star"] / (2 * den)

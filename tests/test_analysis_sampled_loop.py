@@ -20,9 +20,9 @@ import pytest
 
 from nanofb import PRESETS
 from nanofb.analysis import lattice_orbit, sampled_loop, sampled_region
-from nanofb.analysis._sampled_maps import dlyap_balanced, frozen_maps
 from nanofb.analysis._sampled_region import sampled_radius
 from nanofb.estimators import Direct, FeedbackLaw, Ideal, Kalman, PaperWindow, estimator_choice, sample_tip
+from nanofb.estimators._loop_maps import dlyap_balanced, frozen_maps
 from nanofb.sim import CONTROLLERS, Measurement, controller_factory, simulate
 
 WEAK = PRESETS["weak-noise"]

@@ -38,8 +38,9 @@ def unc():
 
 
 def test_names(paper, unc):
-    assert paper.names() == condition_names(uncertain=False)
-    assert unc.names() == CONDITIONS
+    sampled = ("sampled_loop_stable", "settled_loop_map_stable")  # after the table (a hot tip: both)
+    assert paper.names() == condition_names(uncertain=False) + sampled
+    assert unc.names() == CONDITIONS + sampled
     assert set(ISSUE_NAMES) <= set(paper.names()) and not set(ISSUE_UNCERTAIN) & set(paper.names())
     assert set(ISSUE_NAMES + ISSUE_UNCERTAIN) <= set(unc.names())
 

@@ -130,7 +130,7 @@ def test_tables_use_the_design_file_units():
 
 def test_json_stays_si():
     d = json.loads(check_design(FEEDBACK).to_json())
-    assert {c["unit"] for c in d["conditions"]} <= {"1/s", "N**2*s", "N/(m*s)", "N/m", "m", "N"}
+    assert {c["unit"] for c in d["conditions"]} <= {"1/s", "N**2*s", "N/(m*s)", "N/m", "m", "N", "1"}
 
 
 def test_pint_quantities_are_converted_with_a_dimension_check():

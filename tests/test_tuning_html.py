@@ -58,7 +58,7 @@ def test_rows_match_the_check_result_of_the_paper_design():
         assert (PASS_COLOR if cond.passed else FAIL_COLOR) in row["attrs"]["style"]
         name, lhs, rhs, unit, ratio, need, verdict, gains, source = row["cells"]
         assert name == cond.name and source.startswith(cond.source)
-        assert unit in ("nm", "nN", "nN**2*s", "N/m", "N/(m*s)", "1/s")  # the design file's units
+        assert unit in ("nm", "nN", "nN**2*s", "N/m", "N/(m*s)", "1/s", "1")  # the design file's units
         factor = UREG.Quantity(1.0, cond.unit).to(unit).magnitude  # SI -> shown, by pint
         assert verdict == ("pass" if cond.passed else "FAIL")
         for text, value in ((lhs, cond.lhs * factor), (rhs, cond.rhs * factor), (ratio, cond.ratio)):

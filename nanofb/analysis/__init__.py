@@ -4,6 +4,13 @@
 :mod:`nanofb.symbolic`, below ``check``, which uses it too; it is re-exported here.
 """
 
+# check_sampled: the former name of check_design with the sampled conditions (now always in it)
+from ..check import check_design as check_sampled  # noqa: F401
+from ..check import sampled_conditions as sampled_conditions
+from ..check import sampled_cost_note as sampled_cost_note
+from ..estimators._loop_maps import LoopMaps as LoopMaps
+from ..estimators._loop_maps import closed_loop_maps as closed_loop_maps
+from ..estimators._loop_maps import lattice_orbit as lattice_orbit
 from ..symbolic import robust_hurwitz_min as robust_hurwitz_min
 from ._control import ESTIMATOR_SYSTEMS as ESTIMATOR_SYSTEMS
 from ._control import SIGNAL_UNITS as SIGNAL_UNITS
@@ -45,16 +52,8 @@ from ._robust_margin import robust_margin as robust_margin
 from ._robust_margin import uncertainty_scale_margin as uncertainty_scale_margin
 from ._sampled import SettledLoopMap as SettledLoopMap
 from ._sampled import settled_loop_map as settled_loop_map
-
-# sampled-data analysis of the real loop (estimators, integrator, hold)
-from ._sampled_check import check_sampled as check_sampled  # noqa: E402
-from ._sampled_check import sampled_conditions as sampled_conditions  # noqa: E402
-from ._sampled_check import sampled_cost_note as sampled_cost_note  # noqa: E402
 from ._sampled_loop import SampledLoopResult as SampledLoopResult  # noqa: E402
 from ._sampled_loop import sampled_loop as sampled_loop  # noqa: E402
-from ._sampled_maps import LoopMaps as LoopMaps  # noqa: E402
-from ._sampled_maps import closed_loop_maps as closed_loop_maps  # noqa: E402
-from ._sampled_maps import lattice_orbit as lattice_orbit  # noqa: E402
 from ._sampled_region import SAMPLED_AXES as SAMPLED_AXES  # noqa: E402
 from ._sampled_region import SampledRegionResult as SampledRegionResult  # noqa: E402
 from ._sampled_region import sampled_region as sampled_region  # noqa: E402

@@ -9,7 +9,8 @@ import numpy as np
 
 from .._inputs import GAIN_AXES
 from .._params import Design, DesignError
-from ..check import check_design, margin_decades
+from ..check import N_SAMPLED_PHASES, check_design, margin_decades, sampled_cost_note
+from ..estimators import estimator_choice
 from ..symbolic import (
     box_half_widths,
     box_validity_limit,
@@ -22,9 +23,16 @@ from ..symbolic import (
     robust_bounds,
     robust_hurwitz_min,
 )
+from ._sampled_region import sampled_radius
 from ._statespace import design_values, scaled_eigvals
 
-__all__ = ["OBJECTIVES", "Objective", "register_objective", "Surrogate"]
+__all__ = ["OBJECTIVES", "Objective", "register_objective", "Surrogate", "MAX_SCREEN_STATES"]
+
+#: Largest estimator state count for which the surrogate screens ``sampled_loop_stable`` at every
+#: point (an eigenproblem of ``n + 5`` states per lattice phase and point): the ``direct``, ``kalman``
+#: and ``ideal`` estimators, not the paper window's ``T/Ts`` taps, whose sampled loop the final
+#: ``check_design`` of each candidate judges instead.
+MAX_SCREEN_STATES = 16
 
 _VARIABLES = tuple(GAIN_AXES)
 
@@ -37,6 +45,10 @@ class Surrogate:
         self.design, self.margin, self.travel = design, margin, travel
         self.phase = resolve_phase(design, phase)
         self.evaluations = 0
+        c = design.controller
+        self.choice = estimator_choice(c.estimator, **c.estimator_params())
+        n_est = self.choice.linear_model(design, Ts=c.sample_period, theta=0.0).n_states
+        self.screen_sampled = sampled_cost_note(design) is None and n_est <= MAX_SCREEN_STATES
 
     def __call__(self, points: list[dict[str, float]]) -> tuple[list[str], np.ndarray]:
         names: list[str] = []
@@ -45,16 +57,28 @@ class Surrogate:
             d = self.design.with_gains(**p)
             # extreme corners of the box (e.g. gamma_ft T >> 1) overflow some sides: those fail (-inf)
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-                res = check_design(d.nominal(), margin=self.margin, travel=self.travel)
+                res = check_design(d.nominal(), margin=self.margin, travel=self.travel, sampled=False)
             names = list(res.names())
             rows.append([margin_decades(c.lhs, c.rhs, c.relation, self.margin) for c in res.conditions])
         self.evaluations += len(points)
         out = np.array(rows, dtype=float)
+        if self.screen_sampled:
+            names.append("sampled_loop_stable")
+            out = np.concatenate([out, self._sampled(points)[:, None]], axis=1)
         if self.design.uncertainty is not None:
             extra_names, extra = self._uncertain(points)
             names += extra_names
             out = np.concatenate([out, extra], axis=1)
         return names, out
+
+    def _sampled(self, points: list[dict[str, float]]) -> np.ndarray:
+        """``sampled_loop_stable`` as check_design judges it, as a constraint: ``+inf`` where it holds,
+        its (negative) margin ``-log10(radius)`` [decades] where it fails."""
+        c = self.design.controller
+        batch = {k: np.array([p[k] for p in points], dtype=float) for k in points[0]}
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            rho, _ = sampled_radius(self.design, self.choice, c.feedforward, batch, n_phases=N_SAMPLED_PHASES)
+        return np.array([np.inf if r < 1.0 else margin_decades(r, 1.0, "<", 1.0) for r in rho], dtype=float)
 
     def _uncertain(self, points: list[dict[str, float]]) -> tuple[list[str], np.ndarray]:
         values = self.design.values()

@@ -6,11 +6,16 @@ condition is ``log10(need / lhs)`` with ``need = rhs`` for ``"<"`` and
 
 Search: a grid over the design variables (geometric where the lower bound is
 positive), then Nelder-Mead from the best grid point, both on a fast surrogate:
-``check_design`` of the nominal design (milliseconds) plus, with uncertainty,
-the exact robust Hurwitz minima of :func:`robust_hurwitz_min` in place of the
-grid-searched ``*_exact`` conditions, and the paper's bounds. The final design
-is checked with the full ``check_design``; if that disagrees, the best grid
-candidates are checked in turn.
+the continuous conditions of ``check_design`` on the nominal design
+(milliseconds; ``sampled=False``) plus, with uncertainty, the exact robust
+Hurwitz minima of :func:`robust_hurwitz_min` in place of the grid-searched
+``*_exact`` conditions, and the paper's bounds. The final design is checked
+with the full ``check_design``, the gate of ``nanofb check``, sampled loop
+included (``sampled_loop_stable``, ``settled_loop_map_stable``: adjustable, since
+the gains change them); if that disagrees, the best grid candidates are checked
+in turn, and when none passes the result is not a success and names what fails
+(``nanofb design`` exits 1), so a design that ``nanofb check`` fails is never
+presented as met.
 
 A condition is *adjustable* when its margin changes over the search box;
 failing conditions that are not (e.g. ``weak_noise_velocity``, fixed by the
@@ -172,7 +177,8 @@ def _need(c: Condition, margin: float) -> str:
     lhs, rhs, unit = c.shown  # the design file's units: this is a message for people
     limit = rhs / margin if c.relation == "<<" else rhs
     rel = "<=" if c.relation == "<<" else "<"
-    return f"{c.name}: left side {lhs:.3g} {unit} must be {rel} {limit:.3g} {unit}"
+    unit = "" if unit == "1" else f" {unit}"  # a ratio (a spectral radius): no unit to name
+    return f"{c.name}: left side {lhs:.3g}{unit} must be {rel} {limit:.3g}{unit}"
 
 
 def _axis(lo: float, hi: float, n: int) -> np.ndarray:

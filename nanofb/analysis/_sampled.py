@@ -34,6 +34,7 @@ import numpy as np
 
 from .._params import Design
 from ..check._html import result_html
+from ..estimators._loop_maps import settled_map
 from ..plot import PlotHandle
 
 if TYPE_CHECKING:
@@ -129,17 +130,11 @@ def settled_loop_map(design: Design, *, Ts: float | None = None) -> SettledLoopM
     -------
     SettledLoopMap
     """
-    c, k_c = design.controller, design.plant.k_c
+    c = design.controller
     Ts = float(Ts) if Ts is not None else c.sample_period
     if not Ts > 0:
         raise ValueError(f"Ts must be > 0, got {Ts}")
-    g, h = c.k_x / k_c, c.k_I / k_c
-    if h == 0.0:
-        A = np.array([[-g]])
-        B = np.array([1.0])
-    else:
-        A = np.array([[-(g + 0.5 * h * Ts), -h], [Ts, 1.0]])
-        B = np.array([1.0, 0.0])
+    A, B = settled_map(design, Ts)
     eig = np.linalg.eigvals(A)
     return SettledLoopMap(
         matrix=A, noise_input=B, eigenvalues=eig, spectral_radius=float(np.max(np.abs(eig))),

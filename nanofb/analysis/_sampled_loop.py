@@ -1,7 +1,7 @@
 """The linearized closed loop as the sampled controller really runs it: stability and covariance.
 
 The one-sample maps (exact ZOH plant, integrate-and-dump reading, the estimator's own discrete
-dynamics, the trapezoidal integrator, the feed-forward) are assembled in :mod:`._sampled_maps`,
+dynamics, the trapezoidal integrator, the feed-forward) are assembled in :mod:`nanofb.estimators._loop_maps`,
 linearized on the tip's quasi-static lattice orbit.
 
 The lattice. With the feed-forward the law compensates the lattice curvature only at the
@@ -38,8 +38,7 @@ import numpy as np
 from .._params import Design, DesignError
 from ..check._html import result_html
 from ..estimators import EstimatorChoice, FeedbackLaw, estimator_choice, sample_tip
-from ..plot._sampled_loop import plot_sampled_loop
-from ._sampled_maps import (
+from ..estimators._loop_maps import (
     LoopMaps,
     closed_loop_maps,
     continuous_max_real,
@@ -48,6 +47,7 @@ from ._sampled_maps import (
     lattice_orbit,
     spectral_radius,
 )
+from ..plot._sampled_loop import plot_sampled_loop
 
 __all__ = ["SampledLoopResult", "sampled_loop"]
 

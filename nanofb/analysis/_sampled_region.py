@@ -1,7 +1,7 @@
 """Stability regions of the sampled loop over two of ``k_x, k_I, Ts, T, gamma_ft`` and estimator parameters.
 
 Each grid point is judged by the largest spectral radius over ``n_phases`` frozen lattice phases
-of the one-sample map (:mod:`._sampled_maps`, linearized on the lattice orbit), beside the
+of the one-sample map (:mod:`nanofb.estimators._loop_maps`, linearized on the lattice orbit), beside the
 continuous-time region of the same law with ``xhat = x`` (the paper's analysis with the
 feed-forward on; the frozen-phase Prandtl-Tomlinson condition without it). The boundary
 ``rho = 1`` is refined by bisection on the grid lines (:func:`nanofb.analysis._curves.bisect_curves`).
@@ -20,10 +20,10 @@ import numpy as np
 from .._params import Design
 from ..check._html import result_html
 from ..estimators import EstimatorChoice, FeedbackLaw, estimator_choice
+from ..estimators._loop_maps import continuous_max_real, frozen_maps, spectral_radius
 from ..plot._sampled_loop import plot_sampled_region
 from ._curves import Curve, bisect_curves
 from ._region import _is_log
-from ._sampled_maps import continuous_max_real, frozen_maps, spectral_radius
 
 __all__ = ["SAMPLED_AXES", "SampledRegionResult", "sampled_region", "sampled_radius"]
 

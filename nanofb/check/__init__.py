@@ -1,7 +1,8 @@
 """``nanofb check``: every inequality of the paper and nanofb's own, with margins.
 
-Both sides of each condition are derived in :mod:`nanofb.symbolic`; this
-package holds the table of conditions, their pass rule and the result objects.
+Both sides of each continuous condition are derived in :mod:`nanofb.symbolic`, the sampled
+loop's maps in :mod:`nanofb.estimators`; this package holds the table of conditions, their pass
+rule, the result objects and :func:`check_design`, the one function that judges a design.
 See ``docs/conditions.md`` for the derivation of each condition.
 """
 
@@ -19,5 +20,9 @@ from ._result import Condition as Condition
 from ._rule import RELATIONS as RELATIONS
 from ._rule import margin_decades as margin_decades
 from ._rule import passes as passes
+from ._sampled import MAX_WINDOW_TAPS as MAX_WINDOW_TAPS
+from ._sampled import N_SAMPLED_PHASES as N_SAMPLED_PHASES
+from ._sampled import sampled_conditions as sampled_conditions
+from ._sampled import sampled_cost_note as sampled_cost_note
 from ._sources import PAPER_NUMBERS as PAPER_NUMBERS
 from ._sources import cite as cite

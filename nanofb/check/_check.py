@@ -1,4 +1,9 @@
-"""``check_design`` and ``assert_design_ok``: evaluate every condition of a design."""
+"""``check_design`` and ``assert_design_ok``: evaluate every condition of a design.
+
+The one gate: ``nanofb check``, :func:`assert_design_ok`, the tuner, the report and the
+gain design all call :func:`check_design`, which judges the continuous conditions
+(:mod:`._conditions`) and the sampled loop as the design's controller runs it (:mod:`._sampled`).
+"""
 
 from __future__ import annotations
 
@@ -8,13 +13,14 @@ from .._inputs import parse_margin, parse_travel, resolve_design
 from .._params import Design
 from ._conditions import condition_names, evaluate_condition
 from ._result import CheckResult
+from ._sampled import sampled_conditions
 
 __all__ = ["check_design", "assert_design_ok", "DEFAULT_DURATION", "default_travel", "WINDOW_CONDITIONS"]
 
 #: Conditions on the paper's window filter (its filtering, algebraic loop, DC gain, lattice
 #: tracking and window noise): evaluated only for ``controller.estimator = "paper"``. The causal
 #: ``direct`` and ``kalman`` estimators are judged by the sampled analysis instead
-#: (``nanofb check`` adds ``sampled_loop_stable``, :func:`nanofb.analysis.check_sampled`).
+#: (``sampled_loop_stable``, which :func:`check_design` evaluates for every estimator).
 WINDOW_CONDITIONS = frozenset({"filtering", "estimator_loop_well_posed", "filter_dc_gain",
                                "filter_lattice_tracking", "measurement_noise"})
 
@@ -28,8 +34,12 @@ def default_travel(design: Design) -> float:
     return design.motion.v_star * DEFAULT_DURATION
 
 
-def check_design(design: Design, *, margin: float = 10.0, travel: float | None = None) -> CheckResult:
-    """Evaluate every condition of ``design``.
+def check_design(
+    design: Design, *, margin: float = 10.0, travel: float | None = None, sampled: bool = True
+) -> CheckResult:
+    """Evaluate every condition of ``design``: the continuous ones and the sampled loop's.
+
+    ``nanofb check`` prints exactly this result (the same rows, in the same order).
 
     Parameters
     ----------
@@ -43,6 +53,11 @@ def check_design(design: Design, *, margin: float = 10.0, travel: float | None =
     travel : float, optional
         Intended travel [nm] for the travel-dependent conditions (lattice phase
         drift); default :func:`default_travel`.
+    sampled : bool, optional
+        Include the sampled-loop conditions (``sampled_loop_stable``, and
+        ``settled_loop_map_stable`` for a hot tip; default True). ``False`` leaves out their
+        eigenproblems: only for a fast screen whose result is checked again in full (the gain
+        design's grid); it is not the gate.
 
     Returns
     -------
@@ -72,6 +87,9 @@ def check_design(design: Design, *, margin: float = 10.0, travel: float | None =
     conditions = tuple(
         evaluate_condition(n, values, margin=margin, travel=float(travel)) for n in names
     )
+    if sampled:
+        wnv = next((c for c in conditions if c.name == "weak_noise_velocity"), None)
+        conditions += sampled_conditions(design, weak_noise_velocity=wnv is None or wnv.passed)
     return CheckResult(design=design.name, conditions=conditions, margin=margin, travel=travel * 1e-9)
 
 
@@ -85,7 +103,8 @@ def assert_design_ok(
     design_or_path : Design, path or ``"preset:NAME"``
         The design, or a design file to load.
     margin, travel : float, optional
-        As for :func:`check_design`.
+        As for :func:`check_design`, whose every condition (the sampled ones included) is
+        judged: this passes exactly when ``nanofb check`` exits 0.
 
     Returns
     -------
@@ -111,7 +130,8 @@ def assert_design_ok(
         lines = [f"design {result.design!r} fails {len(result.failed)} condition(s):"]
         for c in result.failed:
             lhs, rhs, unit = c.shown
-            lines.append(f"  {c.name}: {lhs:.4g} {c.relation} {rhs:.4g} {unit} does not hold "
+            unit = "" if unit == "1" else f" {unit}"  # a ratio: no unit to name
+            lines.append(f"  {c.name}: {lhs:.4g} {c.relation} {rhs:.4g}{unit} does not hold "
                          f"(ratio {c.ratio:.3g}, margin {result.margin:g}; {c.citation})")
         raise AssertionError("\n".join(lines))
     return result

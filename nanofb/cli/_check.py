@@ -9,7 +9,7 @@ import argparse
 import sys
 
 from .._inputs import resolve_design
-from ..analysis import check_sampled, sampled_cost_note
+from ..check import check_design, sampled_cost_note
 from . import check_output, write_output
 
 __all__ = ["register", "run"]
@@ -42,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``nanofb check``; returns the exit status."""
     check_output(args.junit, "--junit")
     design = resolve_design(args.design)
-    result = check_sampled(design, margin=args.margin, travel=args.travel)
+    result = check_design(design, margin=args.margin, travel=args.travel)
     if args.junit:
         write_output(args.junit, result.to_junit_xml(), "--junit")
     if args.json:

@@ -1,16 +1,18 @@
-"""The sampled-data conditions of ``nanofb check``: ``sampled_loop_stable`` and ``settled_loop_map_stable``.
+"""The sampled-data conditions: ``sampled_loop_stable`` and ``settled_loop_map_stable``.
 
-They need the sampled analysis, which sits above ``nanofb.check``; :func:`check_sampled` is
-``check_design`` plus these (docs/conditions.md):
+Part of every :func:`~nanofb.check.check_design` (and so of ``nanofb check``,
+:func:`~nanofb.check.assert_design_ok`, the tuner and the report). The one-sample maps they
+judge are assembled below this layer, in ``nanofb.estimators._loop_maps``, the same maps that
+:func:`nanofb.analysis.sampled_loop` analyses (docs/conditions.md):
 
 ``sampled_loop_stable``
     the spectral radius of the linearized sampled loop as the design's controller runs it
-    (its estimator, feed-forward switch and ``Ts``; :func:`sampled_loop`, 8 frozen lattice phases)
-    below 1. Not evaluated for the paper's window filter with ``T/Ts >`` :data:`MAX_WINDOW_TAPS`
+    (its estimator, feed-forward switch and ``Ts``; 8 frozen lattice phases) below 1. Not
+    evaluated for the paper's window filter with ``T/Ts >`` :data:`MAX_WINDOW_TAPS`
     (:func:`sampled_cost_note` says why; the CLI prints it under the table).
 ``settled_loop_map_stable`` (only where ``weak_noise_velocity`` fails: a hot tip)
-    the spectral radius of the settled-tip map (:func:`settled_loop_map`: the tip settles within a
-    sample, the loop grows by about ``k_x/k_c`` per sample) below 1.
+    the spectral radius of the settled-tip map (the tip settles within a sample, the loop grows
+    by about ``k_x/k_c`` per sample) below 1.
 """
 
 from __future__ import annotations
@@ -20,15 +22,18 @@ import math
 import numpy as np
 
 from .._params import Design
-from ..check import CheckResult, Condition, check_design
-from ._sampled import settled_loop_map
-from ._sampled_loop import sampled_loop
+from ..estimators import FeedbackLaw, estimator_choice
+from ..estimators._loop_maps import frozen_radius, settled_map
+from ._result import Condition
 
-__all__ = ["sampled_conditions", "check_sampled", "sampled_cost_note", "MAX_WINDOW_TAPS"]
+__all__ = ["sampled_conditions", "sampled_cost_note", "MAX_WINDOW_TAPS", "N_SAMPLED_PHASES"]
 
 #: Largest ``T/Ts`` of the paper's window filter analysed: its sampled loop has ``T/Ts + 5`` states,
 #: and each frozen phase costs an eigen-decomposition of that size (``T/Ts = 2000`` takes minutes).
 MAX_WINDOW_TAPS = 400
+
+#: Frozen lattice phases over a period at which ``sampled_loop_stable`` is judged.
+N_SAMPLED_PHASES = 8
 
 _DOC = "nanofb: docs/conditions.md#"
 
@@ -57,41 +62,38 @@ def sampled_conditions(design: Design, *, weak_noise_velocity: bool = True) -> t
     ----------
     design : Design
     weak_noise_velocity : bool
-        Whether ``nanofb check``'s ``weak_noise_velocity`` passed (when not, the settled-tip map is added).
+        Whether the condition ``weak_noise_velocity`` passed (when not, the settled-tip map is added).
+
+    Returns
+    -------
+    tuple of Condition
     """
     c = design.controller
     out: list[Condition] = []
     if sampled_cost_note(design) is None:
         out.append(_loop_condition(design))
     if not weak_noise_velocity:
-        m = settled_loop_map(design)
-        out.append(_cond("settled_loop_map_stable", m.spectral_radius,
+        A, _ = settled_map(design, c.sample_period)
+        rho = float(np.max(np.abs(np.linalg.eigvals(A))))
+        out.append(_cond("settled_loop_map_stable", rho,
                          f"hot tip (weak_noise_velocity fails): the settled-tip map grows by "
-                         f"{m.spectral_radius:.4g} per sample (k_x/k_c = {c.k_x / design.plant.k_c:.3g})",
+                         f"{rho:.4g} per sample (k_x/k_c = {c.k_x / design.plant.k_c:.3g})",
                          "settled-loop-map-stable"))
     return tuple(out)
 
 
 def _loop_condition(design: Design) -> Condition:
     c = design.controller
+    choice = estimator_choice(c.estimator, **c.estimator_params())
+    Ts = c.sample_period
     # extreme plants (F_f1 -> 0, say) overflow the matrix exponentials: the radius is then inf/nan,
     # and the condition fails (nan is not < 1), which is the answer, not a warning
-    with np.errstate(over="ignore", invalid="ignore"):
-        r = sampled_loop(design, estimator=c.estimator, feedforward=c.feedforward, n_phases=8,
-                         periodic=False, covariance=False, **c.estimator_params())
-    rho = r.spectral_radius
-    tau = -r.Ts / math.log(rho) if 0 < rho < 1 else math.inf
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        law = FeedbackLaw(feedforward=c.feedforward)
+        radius, _ = frozen_radius(design, choice, law, Ts, N_SAMPLED_PHASES)
+    rho = float(np.max(radius))
+    tau = -Ts / math.log(rho) if 0 < rho < 1 else math.inf
     return _cond("sampled_loop_stable", rho,
-                 f"spectral radius {rho:.9g} of the sampled loop ({r.estimator}, feed-forward "
-                 f"{'on' if c.feedforward else 'off'}, Ts = {r.Ts:.4g} s) over 8 lattice phases; slowest "
-                 f"time constant {tau:.4g} s", "sampled-loop-stable")
-
-
-def check_sampled(design: Design, *, margin: float = 10.0, travel: float | None = None) -> CheckResult:
-    """:func:`nanofb.check.check_design` plus :func:`sampled_conditions` (what ``nanofb check`` prints)."""
-    base = check_design(design, margin=margin, travel=travel)
-    names = {cc.name: cc for cc in base.conditions}
-    wnv = names.get("weak_noise_velocity")
-    extra = sampled_conditions(design, weak_noise_velocity=wnv is None or wnv.passed)
-    return CheckResult(design=base.design, conditions=base.conditions + extra, margin=base.margin,
-                       travel=base.travel)
+                 f"spectral radius {rho:.9g} of the sampled loop ({choice.label()}, feed-forward "
+                 f"{'on' if c.feedforward else 'off'}, Ts = {Ts:.4g} s) over {N_SAMPLED_PHASES} lattice "
+                 f"phases; slowest time constant {tau:.4g} s", "sampled-loop-stable")

@@ -1,5 +1,9 @@
 """One-sample maps of the linearized sampled loop, and the lattice orbit they are linearized on.
 
+Here, below ``nanofb.check``, so that ``check_design`` judges the sampled loop
+(``sampled_loop_stable``, ``settled_loop_map_stable``) with the very maps that
+``nanofb.analysis.sampled_loop`` analyses (the analysis builds on this module).
+
 Per sample ``[t_k, t_{k+1})``: the true plant (mass, friction slope ``F_f1'/v``, spring ``k_c'``,
 lattice curvature ``(2 pi F_f2'/a') cos(theta_p)``, thermal noise) integrated exactly under the
 held command (:func:`nanofb.estimators.sample_tip`: exact ZOH and Van Loan noise on a scaled
@@ -27,8 +31,10 @@ from typing import Any
 import numpy as np
 from scipy.linalg import matrix_balance
 
-from .._params import Design
-from ..estimators import EstimatorChoice, FeedbackLaw, LinearEstimator, sample_tip
+from .._params import Design, DesignError
+from ._base import EstimatorChoice, LinearEstimator
+from ._discretize import sample_tip
+from ._law import FeedbackLaw
 
 __all__ = [
     "LoopMaps",
@@ -38,6 +44,8 @@ __all__ = [
     "continuous_max_real",
     "dlyap_balanced",
     "spectral_radius",
+    "frozen_radius",
+    "settled_map",
 ]
 
 
@@ -285,7 +293,7 @@ def spectral_radius(M: np.ndarray) -> np.ndarray:
 
 def dlyap_balanced(M: np.ndarray, V: np.ndarray) -> np.ndarray:
     """``P = M P M^T + V`` by ``control.dlyap`` on a power-of-two balanced realization."""
-    import control  # heavy (1.5 s): analysis imports it lazily everywhere
+    import control  # heavy (1.5 s): imported lazily everywhere
 
     _, (d, _) = matrix_balance(M, permute=False, separate=True)
     Ms = M * (d[None, :] / d[:, None])
@@ -319,3 +327,34 @@ def continuous_max_real(
     A[..., 1, 2] = np.broadcast_to(-kap * kI / (tp.m * lf * lf), shape)
     A[..., 2, 0] = lf
     return np.linalg.eigvals(A).real.max(axis=-1)
+
+
+def frozen_radius(
+    design: Design, choice: EstimatorChoice, law: FeedbackLaw, Ts: float, n_phases: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Spectral radius of the frozen-phase maps at ``n_phases`` phases over ``[0, 2 pi)``, and those phases.
+
+    One phase when neither the model nor the true plant has a lattice (every phase is the same
+    loop). This is :attr:`nanofb.analysis.SampledLoopResult.radius` without the rest of the analysis.
+    """
+    if not (Ts > 0 and math.isfinite(Ts)):
+        raise DesignError("controller.Ts", f"must be a positive number of seconds, got {Ts!r}")
+    if design.plant.F_f2 == 0.0 and design.true_plant().F_f2 == 0.0:
+        n_phases = 1
+    theta = 2.0 * math.pi * np.arange(n_phases) / n_phases
+    maps, _ = frozen_maps(design, choice, law, Ts, theta)
+    return spectral_radius(maps.M), theta
+
+
+def settled_map(design: Design, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """The sample-to-sample map ``(A, B)`` of the tracking error when the tip settles within a sample.
+
+    Nominal gains and ``k_c`` (the controller's values): ``e_{k+1} = -(k_x/k_c) e_k + w_k`` for
+    ``k_I = 0``; with the trapezoidal integral state ``r``,
+    ``A = [[-(g + h Ts/2), -h], [Ts, 1]]``, ``g = k_x/k_c``, ``h = k_I/k_c``, ``B = (1, 0)``.
+    """
+    c, k_c = design.controller, design.plant.k_c
+    g, h = c.k_x / k_c, c.k_I / k_c
+    if h == 0.0:
+        return np.array([[-g]]), np.array([1.0])
+    return np.array([[-(g + 0.5 * h * Ts), -h], [Ts, 1.0]]), np.array([1.0, 0.0])
