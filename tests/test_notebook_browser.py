@@ -2,8 +2,11 @@
 
 Runs every cell of ``notebooks/01_gain_tuning.ipynb`` (quick mode) in JupyterLab, then types a new
 ``k_x`` into the slider's readout as a user would, and checks that the rendered check table and the
-figure panels update. It is part of the suite (marker ``browser``): without Debian's ``chromium``
-and ``chromium-driver`` it fails with the install line (``.ci/run`` installs them), it never skips.
+figure panels update. It is part of the suite (marker ``browser``). Where Debian's ``chromium``
+and ``chromium-driver`` (and JupyterLab) are installed it runs; where they are not it skips with
+the install line, so that the README's two quick-start commands pass on a fresh machine; and where
+CI requires it (``NANOFB_REQUIRE_BROWSER=1``, which ``.ci/run`` exports after installing the browser)
+a missing browser fails the test instead of skipping it.
 """
 
 from __future__ import annotations
@@ -25,11 +28,41 @@ def _rhs(row: list[str]) -> float:
     return float(row[2])
 
 
-def test_tuning_notebook_updates_in_the_browser(tmp_path):
-    from nanofb._dev.browser import LabSession, missing_browser
+#: Set to 1 (``.ci/run`` does) to make a missing browser a failure instead of a skip.
+REQUIRE = "NANOFB_REQUIRE_BROWSER"
 
-    problem = missing_browser()
-    assert problem is None, f"browser test cannot run: {problem}"
+
+def _unavailable() -> str | None:
+    """Why the browser test cannot run here (with the install line), or ``None``."""
+    try:
+        from nanofb._dev.browser import missing_browser
+    except ImportError as exc:  # selenium or jupyterlab absent: the dev extra is not installed
+        return str(exc)
+    return missing_browser()
+
+
+def _skip_or_fail(problem: str | None) -> None:
+    if problem is None:
+        return
+    if os.environ.get(REQUIRE) == "1":
+        pytest.fail(f"browser test cannot run and {REQUIRE}=1 requires it: {problem}")
+    pytest.skip(f"browser test skipped: {problem}; set {REQUIRE}=1 to require it (.ci/run does)")
+
+
+def test_missing_browser_skips_unless_required(monkeypatch):
+    monkeypatch.delenv(REQUIRE, raising=False)
+    with pytest.raises(pytest.skip.Exception, match=r"apt-get install -y chromium chromium-driver"):
+        _skip_or_fail("/usr/bin/chromium not found: install Debian's browser with "
+                      "`apt-get install -y chromium chromium-driver` (.ci/run does)")
+    monkeypatch.setenv(REQUIRE, "1")
+    with pytest.raises(pytest.fail.Exception, match=f"{REQUIRE}=1 requires it"):
+        _skip_or_fail("/usr/bin/chromium not found")
+    _skip_or_fail(None)  # available: neither
+
+
+def test_tuning_notebook_updates_in_the_browser(tmp_path):
+    _skip_or_fail(_unavailable())
+    from nanofb._dev.browser import LabSession
     with LabSession(NOTEBOOK, quick=True, timeout=90) as lab:
         lab.open_and_run_all()
         assert lab.errors() == []
