@@ -37,6 +37,17 @@ law) and ``e`` (``x(t_k)``, read only by idealizations), output ``eh`` (``xhat_k
 in nm. :func:`closed_loop_system` closes them with :func:`sampled_plant_system` (zero-order hold,
 integrate-and-dump force) and the sampled law (trapezoidal integrator, as the simulator's
 ``PaperLaw``). A new estimator plugs in with one entry of :data:`ESTIMATOR_SYSTEMS` (see its notes).
+A discrete estimator's own states are named ``z[0]``, ``z[1]``, ... (never a signal's name).
+
+Conditioning. In these units the plant mixes ``1`` and ``(k_c + ...)/m ~ 1e10`` in one matrix, so
+python-control's time responses of the raw realization overflow (``step_response`` of the paper's
+closed loop returned NaN). Every system is therefore returned *balanced* by default
+(``balanced=True``): a diagonal similarity by powers of two (``scipy.linalg.matrix_balance``
+without permutation), exact in floating point, which leaves every input, output, transfer function
+and pole unchanged and rescales each state. Each returned system carries two documented
+attributes: ``state_scale`` (physical state = ``state_scale[i] * state[i]``, in the unit of
+``units[name]``) and ``units`` (the unit of every input, output and state name it knows, from
+:data:`SIGNAL_UNITS`). ``balanced=False`` gives the physical realization.
 """
 
 from __future__ import annotations
@@ -67,6 +78,7 @@ __all__ = [
 SIGNAL_UNITS: dict[str, str] = {
     "x": "nm", "v": "nm/s", "u": "nm", "d_u": "nm", "xi": "nN", "F_p": "nN", "eta": "nN", "F_m": "nN",
     "xhat": "nm", "q": "nm*s", "e_hat": "nm", "Fhat": "nN", "ye": "nm", "u_prev": "nm", "e": "nm",
+    "u_law": "nm", "u_in": "nm", "u_out": "nm", "delay": "nN",
 }
 
 
@@ -74,6 +86,36 @@ def _control() -> Any:
     import control  # python-control takes ~2 s to import: only when a system is built
 
     return control
+
+
+def _finish(system: Any, balanced: bool, scale: np.ndarray | None = None) -> Any:
+    """``system`` balanced (or not), with its ``state_scale`` and ``units`` attributes (module docstring)."""
+    n = system.nstates
+    d = np.ones(n) if scale is None else np.asarray(scale, dtype=float)
+    if balanced and n:
+        A = np.asarray(system.A, dtype=float)
+        if np.all(np.isfinite(A)):
+            _, (b, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+            system = _control().ss(A * (b[None, :] / b[:, None]), np.asarray(system.B) / b[:, None],
+                                   np.asarray(system.C) * b[None, :], system.D, dt=system.dt,
+                                   inputs=system.input_labels, outputs=system.output_labels,
+                                   states=system.state_labels, name=system.name)
+            d = d * b
+    labels = list(system.input_labels) + list(system.output_labels) + list(system.state_labels)
+    units = {}
+    for name in labels:
+        base = name.split("_", 1)[1] if name.split("_", 1)[0] in _SUBSYSTEMS else name
+        base = base.split("[", 1)[0]
+        unit = SIGNAL_UNITS.get(name, SIGNAL_UNITS.get(base))
+        if unit is not None:
+            units[name] = unit
+    system.state_scale = d
+    system.units = units
+    return system
+
+
+#: Subsystem names that ``control.interconnect`` prefixes to the states of a closed loop.
+_SUBSYSTEMS = ("plant", "controller", "estimator", "law", "stage", "measurement")
 
 
 def _phases(design: Design, theta: float, theta_p: float | None) -> tuple[float, float]:
@@ -94,7 +136,8 @@ def _lattice_law(design: Design, theta: float) -> float:
     return 2.0 * math.pi * p.F_f2 / p.a * math.cos(theta)
 
 
-def plant_system(design: Design, *, theta: float = 0.0, theta_p: float | None = None) -> Any:
+def plant_system(design: Design, *, theta: float = 0.0, theta_p: float | None = None,
+                 balanced: bool = True) -> Any:
     """The linearized true plant: inputs ``u``, ``xi``; outputs ``x``, ``v``, ``F_p``; states ``x``, ``v``.
 
     ``m dv/dt = k_c'(u - x) - (F_f1'/v*) v - (2 pi F_f2'/a') cos(theta_p) x + xi`` (primes: true values).
@@ -106,11 +149,13 @@ def plant_system(design: Design, *, theta: float = 0.0, theta_p: float | None = 
         Controller lattice phase [rad] (the plant's is ``theta + Dphi`` unless ``theta_p`` is given).
     theta_p : float, optional
         Plant lattice phase [rad].
+    balanced : bool, optional
+        Return the balanced realization (default; see the module docstring).
 
     Returns
     -------
     control.StateSpace
-        Named ``"plant"``, continuous time, units in :data:`SIGNAL_UNITS`.
+        Named ``"plant"``, continuous time, units in :data:`SIGNAL_UNITS` (attribute ``units``).
 
     Examples
     --------
@@ -127,8 +172,8 @@ def plant_system(design: Design, *, theta: float = 0.0, theta_p: float | None = 
     B = np.array([[0.0, 0.0], [k_c / m, 1.0 / m]])
     C = np.array([[1.0, 0.0], [0.0, 1.0], [-k_c, 0.0]])
     D = np.array([[0.0, 0.0], [0.0, 0.0], [k_c, 0.0]])
-    return _control().ss(A, B, C, D, states=["x", "v"], inputs=["u", "xi"], outputs=["x", "v", "F_p"],
-                         name="plant")
+    return _finish(_control().ss(A, B, C, D, states=["x", "v"], inputs=["u", "xi"],
+                                 outputs=["x", "v", "F_p"], name="plant"), balanced)
 
 
 def law_system(design: Design, *, theta: float = 0.0, Ts: float | None = None) -> Any:
@@ -207,7 +252,7 @@ _DISCRETE_NAMES = {"ye": "ye", "du_prev": "u_prev", "du": "u", "e": "x", "eh": "
 
 
 def estimator_system(design: Design, estimator: Any = "paper", *, theta: float = 0.0,
-                     pade_order: int = 6) -> Any:
+                     pade_order: int = 6, balanced: bool = True) -> Any:
     """The estimator as a named ``StateSpace`` with output ``xhat`` (see :data:`ESTIMATOR_SYSTEMS`).
 
     Parameters
@@ -221,12 +266,14 @@ def estimator_system(design: Design, estimator: Any = "paper", *, theta: float =
         Lattice phase [rad] (used by estimators that linearize the law's lattice term).
     pade_order : int, optional
         Order of the Pade approximation of the window delay of ``paper`` (default 6).
+    balanced : bool, optional
+        Return the balanced realization (default; see the module docstring).
 
     Returns
     -------
     control.StateSpace
         Named ``"estimator"``; a discrete one keeps ``dt = Ts`` with its inputs renamed to
-        ``ye``, ``u_prev``, ``u``, ``x`` and its output to ``xhat``.
+        ``ye``, ``u_prev``, ``u``, ``x``, its output to ``xhat`` and its states to ``z[i]``.
     """
     if isinstance(estimator, str):
         if estimator not in ESTIMATOR_SYSTEMS:
@@ -246,16 +293,20 @@ def estimator_system(design: Design, estimator: Any = "paper", *, theta: float =
     if system.isdtime(strict=True):
         inputs = [_DISCRETE_NAMES.get(n, n) for n in system.input_labels]
         outputs = [_DISCRETE_NAMES.get(n, n) for n in system.output_labels]
+        signals = set(inputs) | set(outputs) | set(SIGNAL_UNITS)
+        states = list(system.state_labels)
+        if any(st.split("[", 1)[0] in signals for st in states):  # python-control's default x[i]
+            states = [f"z[{i}]" for i in range(system.nstates)]
         system = ctl.ss(system.A, system.B, system.C, system.D, dt=system.dt, inputs=inputs,
-                        outputs=outputs, states=system.state_labels, name="estimator")
+                        outputs=outputs, states=states, name="estimator")
     if "xhat" not in system.output_labels:
         raise DesignError("estimator", f"an estimator system needs the output 'xhat', "
                                        f"got {system.output_labels}")
-    return system
+    return _finish(system, balanced)
 
 
 def sampled_plant_system(design: Design, *, Ts: float | None = None, theta: float = 0.0,
-                         theta_p: float | None = None) -> Any:
+                         theta_p: float | None = None, balanced: bool = True) -> Any:
     """The true plant sampled with a zero-order hold and the integrate-and-dump force reading.
 
     State ``(x_k, v_k, ye_k, u_prev_k)``, input ``u`` (``u_k``, held over ``[t_k, t_k + Ts)``),
@@ -286,12 +337,12 @@ def sampled_plant_system(design: Design, *, Ts: float | None = None, theta: floa
     B[2, 0] = kappa * Gam[2] / Ts + (1.0 - kappa)
     B[3, 0] = 1.0                               # u_prev_{k+1} = u_k
     C = np.eye(4)
-    return _control().ss(A, B, C, np.zeros((4, 1)), dt=Ts, states=["x", "v", "ye", "u_prev"], inputs=["u"],
-                         outputs=["x", "v", "ye", "u_prev"], name="plant")
+    return _finish(_control().ss(A, B, C, np.zeros((4, 1)), dt=Ts, states=["x", "v", "ye", "u_prev"],
+                                 inputs=["u"], outputs=["x", "v", "ye", "u_prev"], name="plant"), balanced)
 
 
 def controller_system(design: Design, estimator: Any = "paper", *, theta: float = 0.0,
-                      pade_order: int = 6) -> Any:
+                      pade_order: int = 6, balanced: bool = True) -> Any:
     """Estimator and law as one controller: measurements in, ``u`` and ``xhat`` out.
 
     Its inputs are the estimator's other than ``u`` (``F_m`` for ``paper``; ``x`` for ``analysis``
@@ -305,7 +356,7 @@ def controller_system(design: Design, estimator: Any = "paper", *, theta: float 
         When ``1 - D_u D_l = 0``: the linearized estimator loop has no unique solution
         (for ``paper``, ``k_c + k_x = 2 pi F_f2 cos(theta)/a``; see ``estimator_loop_well_posed``).
     """
-    est = estimator_system(design, estimator, theta=theta, pade_order=pade_order)
+    est = estimator_system(design, estimator, theta=theta, pade_order=pade_order, balanced=False)
     discrete = est.isdtime(strict=True)
     law = law_system(design, theta=theta, Ts=est.dt if discrete else None)
     names = list(est.input_labels)
@@ -332,12 +383,13 @@ def controller_system(design: Design, estimator: Any = "paper", *, theta: float 
     D = np.vstack([Uw, Hw])
     states = list(est.state_labels) + ["q"]
     assert A.shape == (ne + 1, ne + 1)
-    return _control().ss(A, B, C, D, dt=est.dt if discrete else 0, states=states,
-                         inputs=[names[i] for i in w], outputs=["u_law", "xhat"], name="controller")
+    return _finish(_control().ss(A, B, C, D, dt=est.dt if discrete else 0, states=states,
+                                 inputs=[names[i] for i in w], outputs=["u_law", "xhat"], name="controller"),
+                   balanced, np.concatenate([est.state_scale, [1.0]]))
 
 
 def closed_loop_system(design: Design, estimator: Any = "paper", *, theta: float = 0.0,
-                       theta_p: float | None = None, pade_order: int = 6) -> Any:
+                       theta_p: float | None = None, pade_order: int = 6, balanced: bool = True) -> Any:
     """The closed loop from ``control.interconnect``.
 
     Continuous estimators: inputs ``xi``, ``eta`` (only for estimators that read the force) and
@@ -355,37 +407,54 @@ def closed_loop_system(design: Design, estimator: Any = "paper", *, theta: float
     True
     """
     ctl = _control()
-    ctrl = controller_system(design, estimator, theta=theta, pade_order=pade_order)
+    ctrl = controller_system(design, estimator, theta=theta, pade_order=pade_order, balanced=False)
     if ctrl.isdtime(strict=True):
-        plant = sampled_plant_system(design, Ts=ctrl.dt, theta=theta, theta_p=theta_p)
+        plant = sampled_plant_system(design, Ts=ctrl.dt, theta=theta, theta_p=theta_p, balanced=False)
         stage = ctl.summing_junction(inputs=["u_law", "d_u"], output="u", name="stage", dt=ctrl.dt)
-        return ctl.interconnect([plant, ctrl, stage], inputs=["d_u"], outputs=["x", "v", "xhat", "u"],
-                                name="closed_loop")
-    plant = plant_system(design, theta=theta, theta_p=theta_p)
+        return _finish(ctl.interconnect([plant, ctrl, stage], inputs=["d_u"], outputs=["x", "v", "xhat", "u"],
+                                        name="closed_loop"), balanced)
+    plant = plant_system(design, theta=theta, theta_p=theta_p, balanced=False)
     stage = ctl.summing_junction(inputs=["u_law", "d_u"], output="u", name="stage")
     systems = [plant, ctrl, stage]
     inputs = ["xi", "d_u"]
     if "F_m" in ctrl.input_labels:
         systems.append(ctl.summing_junction(inputs=["F_p", "eta"], output="F_m", name="measurement"))
         inputs = ["xi", "eta", "d_u"]
-    return ctl.interconnect(systems, inputs=inputs, outputs=["x", "v", "xhat", "u", "F_p"],
-                            name="closed_loop")
+    return _finish(ctl.interconnect(systems, inputs=inputs, outputs=["x", "v", "xhat", "u", "F_p"],
+                                    name="closed_loop"), balanced)
 
 
 def loop_transfer(design: Design, estimator: Any = "paper", *, theta: float = 0.0,
-                  pade_order: int = 6) -> Any:
+                  pade_order: int = 6, balanced: bool = True) -> Any:
     """Loop transfer ``L = -C P`` broken at the plant input, for ``control.margin`` and ``nyquist_plot``.
 
     ``P`` maps ``u`` to the measurement the controller reads (``F_m`` for ``paper``, ``x`` for
     ``analysis``/``ideal``) and ``C`` maps it back to ``u``; the closed loop is stable iff
     ``1 + L`` has no zeros in the right half-plane (``control.feedback(1, L)`` is the sensitivity).
+
+    A discrete estimator (``direct``, ``kalman``, a ``LinearEstimator``) gives the *sampled* loop
+    (``dt = Ts``): ``P`` is :func:`sampled_plant_system` (zero-order hold, integrate-and-dump reading)
+    from ``u_k`` to every signal the controller reads (``ye``, ``u_prev``, ``x``), ``C`` the
+    controller of :func:`controller_system`; its margins are those of the loop the instrument runs,
+    at the frozen lattice phase ``theta``, and ``control.bode_plot``/``nyquist_plot`` draw it up to
+    the Nyquist frequency ``pi/Ts``.
+
+    Returns
+    -------
+    control.StateSpace
+        Input ``u_in``, output ``u_out`` [nm], named ``"loop"``; balanced unless ``balanced=False``.
     """
     ctl = _control()
-    C = controller_system(design, estimator, theta=theta, pade_order=pade_order)[0, :]
-    if C.isdtime(strict=True):
-        raise DesignError("estimator", "loop_transfer takes a continuous-time estimator")
-    plant = plant_system(design, theta=theta)
-    (meas,) = C.input_labels
-    P = plant[plant.output_labels.index("F_p" if meas == "F_m" else meas), plant.input_labels.index("u")]
-    L = ctl.series(P, C)
-    return ctl.ss(L.A, L.B, -L.C, -L.D, inputs=["u_in"], outputs=["u_out"], name="loop")
+    full = controller_system(design, estimator, theta=theta, pade_order=pade_order, balanced=False)
+    if full.isdtime(strict=True):
+        plant = sampled_plant_system(design, Ts=full.dt, theta=theta, balanced=False)
+        L = ctl.interconnect([plant, full], inputs=["u"], outputs=["u_law"], name="loop_open",
+                             check_unused=False)  # v and xhat are not part of the loop
+    else:
+        C = full[0, :]
+        plant = plant_system(design, theta=theta, balanced=False)
+        (meas,) = C.input_labels
+        P = plant[plant.output_labels.index("F_p" if meas == "F_m" else meas), plant.input_labels.index("u")]
+        L = ctl.series(P, C)
+    return _finish(ctl.ss(L.A, L.B, -np.asarray(L.C), -np.asarray(L.D), dt=L.dt, inputs=["u_in"],
+                          outputs=["u_out"], name="loop"), balanced)

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._inputs import GAIN_AXES
-from .._params import Design
+from .._params import UNITS, Design, DesignError, is_quantity
 from .._ranges import check_ranges
 from ..check._html import result_html
 from ..plot import plot_region
@@ -50,13 +50,28 @@ def _is_log(a: np.ndarray) -> bool:
     return bool(np.allclose(d, d[0], rtol=1e-6)) and not bool(np.allclose(np.diff(a), a[1] - a[0], rtol=1e-6))
 
 
+def _internal(value: Any, key: str) -> np.ndarray:
+    """``value`` as a float array in ``key``'s internal unit: a pint Quantity (scalar or array) is
+    converted (``Q_(1000, "mN/m")`` is 1 N/m) or refused for a wrong dimension; a number is taken as
+    already internal (the gains' internal units are SI: N/m, N/(m*s), s, 1/s)."""
+    if not is_quantity(value):
+        return np.asarray(value, dtype=float)
+    unit = UNITS[key]
+    try:
+        converted = value.to(unit)
+    except Exception:  # pint.DimensionalityError (pint is imported only by the caller)
+        raise DesignError(key, f"wrong dimension: {value:~} is {value.dimensionality}, expected "
+                               f"{value._REGISTRY.Quantity(1, unit).dimensionality} (e.g. {unit})") from None
+    return np.asarray(converted.magnitude, dtype=float)
+
+
 def _parse_axes(given: dict[str, Any],
                 axes: tuple[str, str] | None) -> tuple[str, np.ndarray, str, np.ndarray, dict]:
     arrays, fixed = {}, {}
     for k, v in given.items():
         if v is None:
             continue
-        a = np.asarray(v, dtype=float)
+        a = _internal(v, k)
         if a.ndim == 0:
             fixed[k] = float(a)
             continue
