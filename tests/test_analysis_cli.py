@@ -88,3 +88,16 @@ def test_design_exit_1_when_conditions_conflict(tmp_path, capsys):
 def test_design_bad_bounds_exit_2(tmp_path, capsys):
     rc = main(["design", "preset:paper-feedback", "-o", str(tmp_path / "x.toml"), "--bounds", "k_x:1"])
     assert rc == 2 and "NAME:MIN:MAX" in capsys.readouterr().err
+
+
+def test_design_bounds_take_units(tmp_path, capsys):
+    from nanofb.cli._design import _bounds
+
+    assert _bounds("k_x:10 N/m:3 kN/m") == ("k_x", (10.0, 3000.0))
+    assert _bounds("k_I:1 mN/(m*s):2e3 N/(m*s)") == ("k_I", (1e-3, 2e3))
+    assert _bounds("T:10 ms:0.1 s") == ("T", (0.01, 0.1))
+    assert _bounds("k_I:1e-3:1e10") == ("k_I", (1e-3, 1e10))  # bare numbers: the gain's SI unit
+    rc = main(["design", "preset:paper-feedback", "-o", str(tmp_path / "x.toml"),
+               "--bounds", "k_x:1 nm:3 N/m"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--bounds" in err and "wrong dimension" in err and len(err.strip().splitlines()) == 1

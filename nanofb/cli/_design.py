@@ -22,8 +22,9 @@ from dataclasses import replace
 from typing import Any
 
 from .._design_file import dump_design
-from .._inputs import parse_bounds, parse_margin, parse_travel, resolve_design
-from .._params import Design
+from .._inputs import GAIN_AXES, InputError, parse_bounds, parse_margin, parse_travel, resolve_design
+from .._params import Design, DesignError
+from .._quantity import parse_quantity
 from ..analysis import OBJECTIVES, design_gains
 from . import UsageError, check_figure_output, check_output
 from ._validate import open_scheduler
@@ -61,7 +62,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--vary", default="k_x,k_I", metavar="NAMES",
                    help="comma-separated gains to choose among k_x,k_I,T,gamma_ft (default k_x,k_I)")
     p.add_argument("--bounds", action="append", default=[], metavar="NAME:MIN:MAX",
-                   help="search bounds of one gain (repeatable), SI numbers")
+                   help="search bounds of one gain (repeatable), with units like every other option, "
+                   "e.g. 'k_x:10 N/m:3 kN/m' (a bare number is in N/m, N/(m*s), s or 1/s)")
     p.add_argument("--margin", type=float, default=10.0, metavar="R", help="'<<' factor (default 10)")
     p.add_argument("--travel", default=None, metavar="LENGTH", help="travel with units, e.g. '60 nm'")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")
@@ -81,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
     design = resolve_design(args.design)
     margin, travel = parse_margin(args.margin), parse_travel(args.travel)
     variables = tuple(v.strip() for v in args.vary.split(",") if v.strip())
-    bounds = dict(parse_bounds(text, "bounds") for text in args.bounds)
+    bounds = dict(_bounds(text) for text in args.bounds)
     result = design_gains(design, objective=args.objective, variables=variables, bounds=bounds,
                           margin=margin, travel=travel, progress=False if args.no_progress else None)
     result = replace(result, design=consistent_Ts(result.design))
@@ -126,6 +128,33 @@ def run(args: argparse.Namespace) -> int:
 
 
 _GAIN_UNITS = {"k_x": "N/m", "k_I": "N/(m*s)", "T": "s", "gamma_ft": "1/s"}
+
+
+def _bounds(text: str) -> tuple[str, tuple[float, float]]:
+    """``NAME:MIN:MAX``, each limit a number (the gain's unit) or a quantity with units (``3 kN/m``)."""
+    name, (lo, hi) = _split_bounds(text)
+    axis = GAIN_AXES.get(name)
+    if axis is None:  # an unknown name: design_gains names it with the known ones
+        return parse_bounds(text, "bounds")
+
+    def limit(part: str) -> float:
+        try:
+            return float(part)  # a bare number: already in the gain's unit (SI)
+        except ValueError:
+            pass
+        try:
+            return parse_quantity(part, axis.unit, "bounds")
+        except DesignError as exc:
+            raise InputError("bounds", f"{text!r}: {exc.problem}") from None
+
+    return name, (limit(lo), limit(hi))
+
+
+def _split_bounds(text: str) -> tuple[str, tuple[str, str]]:
+    parts = text.split(":")
+    if len(parts) != 3:
+        raise InputError("bounds", f"expected NAME:MIN:MAX, got {text!r}")
+    return parts[0].strip(), (parts[1].strip(), parts[2].strip())
 
 
 def _edges(result: Any) -> list[str]:
