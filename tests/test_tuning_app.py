@@ -101,3 +101,23 @@ def test_set_design_accepts_a_design_outside_the_presets():
     assert t.design == PRESETS["paper-feedback"]
     t.preset.value = "mine"
     assert t.design == mine
+
+
+def test_without_ipywidgets_the_tuner_names_the_extra(monkeypatch):
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_ipywidgets(name, *args, **kwargs):
+        if name == "ipywidgets" or name.startswith("ipywidgets."):
+            raise ModuleNotFoundError("No module named 'ipywidgets'")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_ipywidgets)
+    with pytest.raises(ImportError, match=r'pip install "nanofb\[notebook\]"'):
+        GainTuner("paper-feedback")
+
+
+def test_the_tuner_runs_the_designs_own_estimator():
+    t = GainTuner("paper-feedback", live_sim=False, progress=False)
+    assert t.controller.value == t.design.controller.estimator == "paper"

@@ -64,7 +64,7 @@ def test_runs_are_deterministic_and_plot():
     a = short_sim(d, t_end=0.2)
     b = short_sim(d, t_end=0.2)
     assert np.array_equal(a.error, b.error) and a.offset == d.plant.a / 4
-    assert a.controller == "analysis" and a.status == "ok"
+    assert a.controller == d.controller.estimator == "paper" and a.status == "ok"  # the design's own
     h = a.plot()
     x, y = h.lines["error"][0].get_data()
     assert np.array_equal(y, a.error)

@@ -52,8 +52,8 @@ class GainTuner:
     grid : RegionGrid, optional
         Axes of the region panel.
     controller : str, optional
-        Controller of the runs (default: the design's ``controller.estimator`` when it chooses a
-        causal one, ``direct`` or ``kalman``; ``"analysis"`` for the paper's window filter).
+        Controller of the runs (default: the design's ``controller.estimator``, the one
+        ``nanofb validate`` runs; the dropdown offers every key of ``nanofb.sim.CONTROLLERS``).
     sim_t_end : float, optional
         Duration of the noise-free run [s] (default 0.3 s: the fast transient, and short enough
         to re-run on every change; a diverging path costs the simulator far more steps).
@@ -82,7 +82,11 @@ class GainTuner:
                  controller: str | None = None, sim_t_end: float = 0.3, live_sim: bool = True,
                  ensemble_paths: int = 8, ensemble_t_end: float = 0.5, save_path: str = "tuned-design.toml",
                  progress: bool = True):
-        import ipywidgets as w  # ipywidgets is slow to import and only needed in Jupyter
+        try:
+            import ipywidgets as w  # ipywidgets is slow to import and only needed in Jupyter
+        except ImportError:
+            raise ImportError("GainTuner needs ipywidgets (and ipykernel to run in Jupyter): "
+                              'pip install "nanofb[notebook]"') from None
 
         base = tuning_state(design)
         self._base = base
@@ -114,8 +118,8 @@ class GainTuner:
         self.box = {k: w.FloatText(value=v, description=f"{k} [{_UNITS[k]}]",
                                    style={"description_width": "90px"}, layout=w.Layout(width="200px"))
                     for k, v in box0.items()}
-        if controller is None:
-            controller = base.controller.estimator if base.controller.estimator != "paper" else "analysis"
+        if controller is None:  # the estimator the design file chooses: what nanofb validate runs
+            controller = base.controller.estimator
         self.controller = w.Dropdown(options=list(CONTROLLERS), value=controller, description="controller")
         self.live = w.Checkbox(value=bool(live_sim), description="live noise-free run")
         self.run_button = w.Button(description="run noise-free", icon="play")

@@ -91,7 +91,7 @@ def short_sim(
     design: Design,
     *,
     t_end: float = 1.0,
-    controller: str = "analysis",
+    controller: str | None = None,
     offset: float | None = None,
     Ts: float | None = None,
     dt: float | None = None,
@@ -111,8 +111,8 @@ def short_sim(
     t_end : float, optional
         Duration [s] (default 1 s, a multiple of the controller period).
     controller : str, optional
-        A key of :data:`nanofb.sim.CONTROLLERS` (default ``"analysis"``, the
-        estimator the paper's analysis assumes).
+        A key of :data:`nanofb.sim.CONTROLLERS` (default the design's own
+        ``controller.estimator``, the one ``nanofb validate`` runs).
     offset : float, optional
         Initial displacement [nm] added to ``design.initial.x0`` (default ``a/4``).
     Ts, dt : float, optional
@@ -135,6 +135,7 @@ def short_sim(
     if not np.isfinite(off):
         raise DesignError("offset", f"must be finite, got {offset!r}")
     det = deterministic(design, offset=off)
+    controller = design.controller.estimator if controller is None else controller
     res = simulate(det, controller=controller, t_end=t_end, n_paths=1, seed=0, Ts=Ts, dt=dt,
                    friction=friction, model=model, progress=False)
     return ShortSim(res, off, controller)
@@ -146,7 +147,7 @@ def noisy_ensemble(
     n_paths: int = 8,
     t_end: float = 1.0,
     seed: int = 0,
-    controller: str = "analysis",
+    controller: str | None = None,
     progress: bool = True,
 ) -> SimResult:
     """A small seeded ensemble with the design's own noise (the tuner's button).
@@ -159,6 +160,7 @@ def noisy_ensemble(
         Duration [s].
     seed : int, optional
     controller : str, optional
+        A key of :data:`nanofb.sim.CONTROLLERS` (default the design's ``controller.estimator``).
     progress : bool, optional
         tqdm progress bar (also off when ``NANOFB_NO_PROGRESS`` is set).
 
@@ -166,5 +168,6 @@ def noisy_ensemble(
     -------
     SimResult
     """
+    controller = design.controller.estimator if controller is None else controller
     return simulate(design, controller=controller, t_end=t_end, n_paths=n_paths, seed=seed,
                     progress=progress)
