@@ -96,3 +96,22 @@ def test_integral_gain_past_the_sampled_limit_fails_everywhere(tmp_path: Path) -
     rows = {r["name"]: r for r in json.loads(run.stdout)["conditions"]}
     assert rows["sampled_loop_stable"]["passed"] is False
     assert rows["sampled_loop_stable"]["lhs"] == pytest.approx(ref.spectral_radius, rel=1e-12)
+
+
+def test_check_plot_keeps_the_row_names_inside_the_figure() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    result = check_design(PRESETS["paper-uncertain"])
+    h = result.plot()
+    fig = h.figure
+    fig.canvas.draw()
+    box = fig.bbox
+    labels = [t for t in h.axes.get_yticklabels() if t.get_text()]
+    assert [t.get_text() for t in labels] == list(result.names())
+    for t in labels:
+        ext = t.get_window_extent()
+        assert ext.x0 >= box.x0 - 0.5 and ext.x1 <= box.x1 + 0.5, t.get_text()
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)

@@ -202,7 +202,8 @@ class CheckResult:
         if ax is None:
             import matplotlib.pyplot as plt  # matplotlib is slow to import: only when drawing
 
-            _, ax = plt.subplots(figsize=(7, 0.35 * len(self.conditions) + 1.2))
+            # constrained layout: the row names (up to 27 characters) stay inside the figure
+            _, ax = plt.subplots(figsize=(7, 0.35 * len(self.conditions) + 1.2), layout="constrained")
         handle = PlotHandle(ax.figure, ax)
         names = [c.name for c in self.conditions]
         ratios = np.array([abs(c.ratio) if math.isfinite(c.ratio) else np.nan for c in self.conditions])
