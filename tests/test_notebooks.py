@@ -71,3 +71,25 @@ def test_tuning_notebook_draws_the_snapshot_and_saves_a_checkable_design(execute
     assert saved.controller.k_x == 50.0 and saved.controller.k_I == 2.0
     text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.outputs)
     assert "nanofb check exit status: 1" in text or "nanofb check exit status: 0" in text
+
+
+def test_reproduce_notebook_shows_each_figure_once(executed):
+    """Issue 21: a pyplot figure passed to display() was shown again by the inline backend."""
+    results, _ = executed
+    nb = results["03_reproduce_paper.ipynb"]
+    assert not isinstance(nb, BaseException)
+    for cell in (c for c in nb.cells if c.cell_type == "code"):
+        images = [o["data"]["image/png"] for o in cell.outputs if "image/png" in o.get("data", {})]
+        assert len(set(images)) == len(images), cell.source[:80]  # no figure twice
+        if "show(" in cell.source and "def show" not in cell.source:
+            assert len(images) == cell.source.count("show("), cell.source[:80]
+
+
+def test_tuning_notebook_counts_the_failures_like_nanofb_check(executed):
+    """The save cell prints the Python check's count and then runs nanofb check: the same rows."""
+    results, workdir = executed
+    nb = results[NOTEBOOKS[0]]
+    text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.outputs)
+    saved = re.findall(r"\((\d+) condition\(s\) fail: ", text)  # the Python check of save_design
+    cli = re.findall(r"(\d+) of \d+ conditions FAIL", text)  # nanofb check's own table
+    assert saved and cli and saved[-1] == cli[-1], (saved, cli)
