@@ -29,3 +29,20 @@ def test_stability_region_converts_quantities_like_numbers_in_si():
 def test_stability_region_refuses_a_wrong_dimension():
     with pytest.raises(DesignError, match=r"k_x: wrong dimension: 1 nm"):
         stability_region(FEEDBACK, k_x=Q_(1, "nm"), k_I=np.linspace(0, 5, 5), T=np.linspace(0.01, 0.1, 4))
+
+
+def test_region_legend_stays_inside_a_user_axes():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    r = stability_region(FEEDBACK, k_x=np.linspace(0.0, 10.0, 6), k_I=np.linspace(0.0, 5.0, 5), mc_samples=0,
+                         robust=False)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    r.plot(ax=ax)
+    fig.canvas.draw()
+    box, leg = fig.bbox, ax.get_legend().get_window_extent()
+    assert box.x0 - 0.5 <= leg.x0 and leg.x1 <= box.x1 + 0.5
+    assert box.y0 - 0.5 <= leg.y0 and leg.y1 <= box.y1 + 0.5
+    plt.close(fig)

@@ -65,6 +65,7 @@ def plot_region(result: Any, ax: Axes | None = None) -> PlotHandle:
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
+    own_figure = ax is None
     if ax is None:
         fig, ax = plt.subplots(figsize=(10, 5.5))
     else:
@@ -137,5 +138,8 @@ def plot_region(result: Any, ax: Axes | None = None) -> PlotHandle:
     ax.set_xlabel(axis_label(result.x_name))
     ax.set_ylabel(axis_label(result.y_name))
     ax.set_title(f"stability region: {result.design.name}")
-    ax.legend(handles=legend, fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), framealpha=0.9)
+    if own_figure:  # room was made for it: beside the axes
+        ax.legend(handles=legend, fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), framealpha=0.9)
+    else:  # a user's Axes may fill its figure: a legend beside it would be cut off
+        ax.legend(handles=legend, fontsize=7, loc="best", framealpha=0.9)
     return h
