@@ -46,3 +46,17 @@ def test_region_legend_stays_inside_a_user_axes():
     assert box.x0 - 0.5 <= leg.x0 and leg.x1 <= box.x1 + 0.5
     assert box.y0 - 0.5 <= leg.y0 and leg.y1 <= box.y1 + 0.5
     plt.close(fig)
+
+
+def test_sampled_region_converts_quantities():
+    from nanofb.analysis import sampled_region
+
+    d = PRESETS["weak-noise-fast"]
+    k_x, Ts = np.array([1.0, 3.0, 10.0]), np.array([1e-4, 3e-4, 1e-3])
+    plain = sampled_region(d, estimator="ideal", k_x=k_x, Ts=Ts, n_phases=2)
+    with_units = sampled_region(d, estimator="ideal", k_x=Q_(k_x * 1e3, "mN/m"), Ts=Q_(Ts * 1e3, "ms"),
+                                n_phases=2)
+    np.testing.assert_allclose(with_units.radius, plain.radius, rtol=1e-12)
+    np.testing.assert_allclose(with_units.x, plain.x, rtol=1e-15)
+    with pytest.raises(DesignError, match=r"Ts: wrong dimension"):
+        sampled_region(d, estimator="ideal", k_x=k_x, Ts=Q_(Ts, "nm"), n_phases=2)

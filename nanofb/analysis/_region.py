@@ -56,6 +56,8 @@ def _internal(value: Any, key: str) -> np.ndarray:
     already internal (the gains' internal units are SI: N/m, N/(m*s), s, 1/s)."""
     if not is_quantity(value):
         return np.asarray(value, dtype=float)
+    if key not in UNITS:
+        raise DesignError(key, f"takes a plain number (no internal unit known), got {value!r}")
     unit = UNITS[key]
     try:
         converted = value.to(unit)

@@ -17,18 +17,18 @@ from typing import Any
 
 import numpy as np
 
-from .._params import Design
+from .._params import Design, is_quantity
 from ..check._html import result_html
 from ..estimators import EstimatorChoice, FeedbackLaw, estimator_choice
 from ..estimators._loop_maps import continuous_max_real, frozen_maps, spectral_radius
 from ..plot._sampled_loop import plot_sampled_region
 from ._curves import Curve, bisect_curves
-from ._region import _is_log
+from ._region import _internal, _is_log
 
 __all__ = ["SAMPLED_AXES", "SampledRegionResult", "sampled_region", "sampled_radius"]
 
 #: Design parameters that may be axes of a sampled region, with units (estimator fields may be too).
-SAMPLED_AXES = {"k_x": "N/m", "k_I": "N/(m s)", "Ts": "s", "T": "s", "gamma_ft": "1/s"}
+SAMPLED_AXES = {"k_x": "N/m", "k_I": "N/(m*s)", "Ts": "s", "T": "s", "gamma_ft": "1/s"}
 _CHUNK_BYTES = 200e6
 _ESTIMATOR_UNITS = {
     "tau": "s",
@@ -250,6 +250,8 @@ def sampled_region(
         raise TypeError(
             f"unknown parameter(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(allowed))}"
         )
+    # pint quantities in the parameter's internal unit (Q_(1000, "mN/m") is 1 N/m), or refused
+    axes_and_params = {k: (_internal(v, k) if is_quantity(v) else v) for k, v in axes_and_params.items()}
     arrays = {k: np.asarray(v, dtype=float) for k, v in axes_and_params.items() if np.ndim(v) == 1}
     fixed = {k: v for k, v in axes_and_params.items() if np.ndim(v) == 0}
     if len(arrays) != 2:
