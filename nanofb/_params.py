@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field, fields, replace
-from decimal import Decimal, localcontext
 from typing import Any
+
+from . import _schema
+from ._schema import square_of_decimal
 
 __all__ = [
     "UNITS",
@@ -23,66 +25,20 @@ __all__ = [
     "DESIGN_ESTIMATORS",
     "Spec",
     "STICK_SLIP_CHOICES",
+    "FRICTION_CHOICES",
     "Uncertainty",
     "Initial",
     "Design",
     "to_si",
     "to_display",
+    "resolve_Ts",
     "square_of_decimal",
     "as_internal",
     "is_quantity",
 ]
 
-#: Internal unit of every parameter (a pint expression).
-UNITS: dict[str, str] = {
-    # plant
-    "k_c": "nN/nm",
-    "m": "kg",
-    "F_f0": "nN",
-    "F_f1": "nN",
-    "F_f2": "nN",
-    "v_1": "nm/s",
-    "a": "nm",
-    "D_xi": "nN**2*s",
-    "D_eta": "nN**2*s",
-    # motion
-    "v_star": "nm/s",
-    # controller
-    "k_x": "nN/nm",
-    "k_I": "nN/(nm*s)",
-    "T": "s",
-    "Ts": "s",
-    "gamma_ft": "1/s",
-    # controller choice (estimator options)
-    "lowpass_tau": "s",
-    "kalman_design_phase": "rad",
-    "kalman_disturbance": "nN**2/s",
-    # spec
-    "sigma_x_max": "nm",
-    "mean_error_max": "nm",
-    "stick_slip_threshold": "1",
-    "Ts_min": "s",
-    "k_x_min": "nN/nm",
-    "k_x_max": "nN/nm",
-    "k_I_min": "nN/(nm*s)",
-    "k_I_max": "nN/(nm*s)",
-    "T_min": "s",
-    "T_max": "s",
-    "gamma_ft_min": "1/s",
-    "gamma_ft_max": "1/s",
-    # uncertainty
-    "Dk_c": "nN/nm",
-    "DF_f0": "nN",
-    "DF_f1": "nN",
-    "DF_f2": "nN",
-    "Dv_1": "nm/s",
-    "Da": "nm",
-    "Dphi": "rad",
-    # initial conditions
-    "x0": "nm",
-    "v0": "nm/s",
-    "dxhat0": "nm",
-}
+#: Internal unit of every parameter (a pint expression): a view of :mod:`nanofb._schema`.
+UNITS: dict[str, str] = _schema.UNITS
 
 #: SI unit for each internal unit, with the factor internal -> SI.
 _SI: dict[str, tuple[str, float]] = {
@@ -101,6 +57,7 @@ _SI: dict[str, tuple[str, float]] = {
     "nm**2/s**2": ("m**2/s**2", 1e-18),
     "nN/(nm*kg)": ("1/s**2", 1.0),
     "nN**2/s": ("N**2/s", 1e-18),
+    "K": ("K", 1.0),
 }
 SI_UNITS = {unit: si for unit, (si, _) in _SI.items()}
 
@@ -192,17 +149,6 @@ def integer_ratio(value: float, unit: float) -> int | None:
     return k if k >= 1 and abs(n - k) <= 1e-9 * max(n, 1.0) else None
 
 
-def square_of_decimal(value: float) -> float:
-    """``value**2`` computed on the shortest decimal that prints ``value``, rounded once.
-
-    ``sqrt_D_xi = "0.1 nN*s**0.5"`` then gives ``D_xi = 0.01`` exactly as written, not the
-    float product ``0.1 * 0.1 = 0.010000000000000002``.
-    """
-    with localcontext() as ctx:
-        ctx.prec = 50
-        return float(Decimal(repr(float(value))) ** 2)
-
-
 def is_quantity(value: Any) -> bool:
     """Whether ``value`` is a pint Quantity (duck-typed: this layer does not import pint)."""
     return all(hasattr(value, a) for a in ("magnitude", "units", "dimensionality", "to"))
@@ -240,10 +186,15 @@ def as_internal(value: Any, unit: str, key: str) -> Any:
     return float(magnitude)
 
 
-def _check(obj: Any, section: str, rules: dict[str, str]) -> None:
-    """Validate float fields of a dataclass: pint Quantities converted, finite and by rule."""
+def _check(obj: Any, section: str) -> None:
+    """Validate the number fields of a dataclass by the schema's sign rules (:mod:`nanofb._schema`).
+
+    pint Quantities are converted to the internal unit; every value must be finite and obey its
+    key's sign rule. An optional field (default ``None``) left at ``None`` is not checked.
+    """
+    rules = _schema.SIGN_RULES[section]
     for f in fields(obj):
-        if f.name not in rules:
+        if f.name not in rules or (f.default is None and getattr(obj, f.name) is None):
             continue
         key = f"{section}.{f.name}"
         value = as_internal(getattr(obj, f.name), UNITS[f.name], key)
@@ -257,6 +208,10 @@ def _check(obj: Any, section: str, rules: dict[str, str]) -> None:
         if rule == "nonnegative" and not value >= 0:
             raise DesignError(key, f"must be >= 0, got {value:g} {UNITS[f.name]}")
         object.__setattr__(obj, f.name, float(value))
+
+
+#: Friction laws a design may name (``[plant] friction``; the simulator's ``FRICTION_LAWS``).
+FRICTION_CHOICES: tuple[str, ...] = _schema.key("friction").choices
 
 
 @dataclass(frozen=True)
@@ -281,6 +236,17 @@ class Plant:
         Thermal noise strength [nN**2 s], ``E xi(t) xi(t') = D_xi delta(t-t')``.
     D_eta : float
         Force measurement noise strength [nN**2 s] (the paper gives no value).
+    friction : str
+        The friction law the simulator applies to the instantaneous velocity (``smooth``, the
+        default; ``paper``; ``linear``, the law linearized at ``v*``): :data:`FRICTION_CHOICES`.
+        Which law a verdict belongs to is part of the verdict (docs/design.md).
+    temperature : float or None
+        Tip temperature [K], the alternative to ``D_xi`` (design file: ``temperature = "300 K"``,
+        which sets ``D_xi = 2 k_B T F_f1/v*``: fluctuation-dissipation with the friction linear about
+        ``v*``, the model's equivalent temperature); kept so that the file round-trips. A
+        :class:`Design` whose ``D_xi``, ``F_f1`` or ``v*`` no longer give that value drops the label
+        (``D_xi`` is what is simulated). Only with ``friction = "linear"``: the log law on a thermal
+        tip runs it hot, so no temperature describes it.
     """
 
     k_c: float
@@ -292,23 +258,27 @@ class Plant:
     a: float
     D_xi: float
     D_eta: float
+    friction: str = "smooth"
+    temperature: float | None = None
 
     def __post_init__(self) -> None:
-        _check(
-            self,
-            "plant",
-            {
-                "k_c": "positive",
-                "m": "positive",
-                "F_f0": "any",
-                "F_f1": "positive",
-                "F_f2": "nonnegative",
-                "v_1": "positive",
-                "a": "positive",
-                "D_xi": "nonnegative",
-                "D_eta": "nonnegative",
-            },
-        )
+        _check(self, "plant")
+        if not isinstance(self.friction, str) or self.friction not in FRICTION_CHOICES:
+            raise DesignError("plant.friction", f"must be one of {', '.join(FRICTION_CHOICES)}, "
+                              f"got {self.friction!r}")
+        if self.temperature is not None:
+            T = as_internal(self.temperature, "K", "plant.temperature")
+            if isinstance(T, bool) or not isinstance(T, int | float) or not (math.isfinite(T) and T > 0):
+                raise DesignError("plant.temperature", f"must be a finite temperature > 0 K, got {T!r}")
+            if self.friction != "linear":
+                raise DesignError("plant.temperature", "needs friction = \"linear\" "
+                                  f"(got {self.friction!r}): the log law on a thermal tip runs it hot, "
+                                  "no temperature describes it; give D_xi instead")
+            object.__setattr__(self, "temperature", float(T))
+
+    def noise_free(self) -> Plant:
+        """The same plant without thermal and measurement noise (``D_xi = D_eta = 0``)."""
+        return replace(self, D_xi=0.0, D_eta=0.0)
 
 
 @dataclass(frozen=True)
@@ -318,18 +288,18 @@ class Motion:
     v_star: float
 
     def __post_init__(self) -> None:
-        _check(self, "motion", {"v_star": "positive"})
+        _check(self, "motion")
 
 
 #: Estimators a design may choose (``controller.estimator``). ``ideal`` and ``analysis`` are
 #: labelled idealizations (not realizable): simulate/validate controller choices, never a design's.
-DESIGN_ESTIMATORS = ("paper", "direct", "kalman")
+DESIGN_ESTIMATORS: tuple[str, ...] = _schema.key("estimator").choices
 
 #: ``spec.stick_slip`` values.
-STICK_SLIP_CHOICES = ("forbid", "allow")
+STICK_SLIP_CHOICES: tuple[str, ...] = _schema.key("stick_slip").choices
 
 #: The controller fields that are gains/filter numbers (the rest choose the estimator).
-_GAIN_FIELDS = ("k_x", "k_I", "T", "gamma_ft", "Ts")
+_GAIN_FIELDS = _schema.GAIN_NAMES
 
 
 @dataclass(frozen=True)
@@ -378,14 +348,7 @@ class ControllerParams:
     kalman_disturbance: float | None = None
 
     def __post_init__(self) -> None:
-        rules = {"k_x": "nonnegative", "k_I": "nonnegative", "T": "positive", "gamma_ft": "nonnegative"}
-        if self.Ts is not None:
-            rules["Ts"] = "positive"
-        for key, rule in (("lowpass_tau", "positive"), ("kalman_design_phase", "any"),
-                          ("kalman_disturbance", "positive")):
-            if getattr(self, key) is not None:
-                rules[key] = rule
-        _check(self, "controller", rules)
+        _check(self, "controller")
         if self.Ts is not None and integer_ratio(self.T, self.Ts) is None:
             raise DesignError(
                 "controller.Ts", f"T = {self.T:g} s must be an integer multiple of Ts = {self.Ts:g} s"
@@ -478,21 +441,13 @@ class Spec:
     robust: bool | None = None
 
     def __post_init__(self) -> None:
-        rules = {"stick_slip_threshold": "positive", "Ts_min": "positive"}
-        for key, rule in (("sigma_x_max", "positive"), ("mean_error_max", "positive"),
-                          ("k_x_min", "nonnegative"), ("k_x_max", "nonnegative"),
-                          ("k_I_min", "nonnegative"), ("k_I_max", "nonnegative"),
-                          ("T_min", "positive"), ("T_max", "positive"),
-                          ("gamma_ft_min", "nonnegative"), ("gamma_ft_max", "nonnegative")):
-            if getattr(self, key) is not None:
-                rules[key] = rule
-        _check(self, "spec", rules)
+        _check(self, "spec")
         if not isinstance(self.stick_slip, str) or self.stick_slip not in STICK_SLIP_CHOICES:
             raise DesignError("spec.stick_slip", f"must be one of {', '.join(STICK_SLIP_CHOICES)}, "
                               f"got {self.stick_slip!r}")
         if self.robust is not None and not isinstance(self.robust, bool):
             raise DesignError("spec.robust", f"must be true or false, got {self.robust!r}")
-        for name in ("k_x", "k_I", "T", "gamma_ft"):
+        for name in _schema.BOUNDED_GAINS:
             lo, hi = getattr(self, f"{name}_min"), getattr(self, f"{name}_max")
             if lo is not None and hi is not None and not lo <= hi:
                 raise DesignError(f"spec.{name}_min",
@@ -534,7 +489,7 @@ class Uncertainty:
     Dphi: float = 0.0
 
     def __post_init__(self) -> None:
-        _check(self, "uncertainty", {f.name: "any" for f in fields(self)})
+        _check(self, "uncertainty")
 
 
 @dataclass(frozen=True)
@@ -550,10 +505,7 @@ class Initial:
     dxhat0: float = 0.0
 
     def __post_init__(self) -> None:
-        rules = {"x0": "any", "dxhat0": "any"}
-        if self.v0 is not None:
-            rules["v0"] = "positive"
-        _check(self, "initial", rules)
+        _check(self, "initial")
 
 
 @dataclass(frozen=True)
@@ -581,6 +533,11 @@ class Design:
             raise DesignError("uncertainty", "expected Uncertainty or None")
         if self.spec is not None and not isinstance(self.spec, Spec):
             raise DesignError("spec", "expected Spec or None")
+        p = self.plant
+        if p.temperature is not None:  # the label holds only while D_xi is its fluctuation-dissipation value
+            D_xi = 2.0 * _schema.K_B * p.temperature * p.F_f1 / self.motion.v_star
+            if not math.isclose(D_xi, p.D_xi, rel_tol=1e-12):  # D_xi, F_f1 or v* changed since: D_xi rules
+                object.__setattr__(self, "plant", replace(p, temperature=None))
         if self.uncertainty is not None:
             for name in ("k_c", "F_f1", "F_f2", "v_1", "a"):
                 true = getattr(self.plant, name) + getattr(self.uncertainty, f"D{name}")
@@ -619,7 +576,7 @@ class Design:
     def values(self) -> dict[str, float]:
         """All parameters by name (internal units), uncertainties zero if absent."""
         out: dict[str, float] = {}
-        out.update(asdict(self.plant))
+        out.update({k: v for k, v in asdict(self.plant).items() if k not in ("friction", "temperature")})
         out.update(asdict(self.motion))
         out.update(self.controller.gains())
         out["Ts"] = self.controller.sample_period
@@ -644,3 +601,14 @@ class Design:
     def nominal(self) -> Design:
         """Copy without the uncertainty section."""
         return replace(self, uncertainty=None)
+
+
+def resolve_Ts(design: Design, Ts: float | None = None) -> float:
+    """The sample period [s] of a computation: ``Ts`` when given, else the design's.
+
+    The one place of the rule "``Ts`` if given, else :attr:`ControllerParams.sample_period`"
+    (``T / 100`` when the design sets no ``Ts``). ``None`` always means the design's period, never
+    continuous time: a continuous-time computation is a separate function (``law_system`` beside
+    ``sampled_law_system`` in :mod:`nanofb.analysis`).
+    """
+    return design.controller.sample_period if Ts is None else float(Ts)

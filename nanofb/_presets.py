@@ -29,7 +29,8 @@ import json
 import math
 from dataclasses import asdict, replace
 
-from ._params import ControllerParams, Design, DesignError, Motion, Plant, Uncertainty, square_of_decimal
+from . import _schema
+from ._params import ControllerParams, Design, DesignError, Motion, Plant, Uncertainty
 
 __all__ = ["PRESETS", "PRESET_NOTES", "preset", "example_toml", "FILE_UNITS"]
 
@@ -110,19 +111,10 @@ PRESET_NOTES: dict[str, str] = {
                         "Q = 6e4 in ultra-high vacuum: the floor of a lateral-force measurement",
 }
 
-#: The unit each key is written in by :func:`example_toml` (the README's design-file units). Each
-#: converts to the internal unit by a power of ten that pint applies exactly (tested).
-FILE_UNITS: dict[str, str] = {
-    "k_c": "N/m", "m": "kg", "F_f0": "nN", "F_f1": "nN", "F_f2": "nN", "v_1": "nm/s", "a": "nm",
-    "D_xi": "nN**2*s", "D_eta": "nN**2*s", "sqrt_D_xi": "nN*s**0.5", "sqrt_D_eta": "nN*s**0.5",
-    "v_star": "nm/s", "k_x": "N/m", "k_I": "N/(m*s)", "T": "s", "Ts": "s", "gamma_ft": "1/s",
-    "Dk_c": "N/m", "DF_f0": "nN", "DF_f1": "nN", "DF_f2": "nN", "Dv_1": "nm/s", "Da": "nm", "Dphi": "rad",
-    "x0": "nm", "v0": "nm/s", "dxhat0": "nm", "lowpass_tau": "s", "kalman_design_phase": "rad",
-    "kalman_disturbance": "nN**2/s", "sigma_x_max": "nm", "mean_error_max": "nm", "Ts_min": "s",
-    "stick_slip_threshold": "1",
-    **{f"{k}_{e}": u for k, u in (("k_x", "N/m"), ("k_I", "N/(m*s)"), ("T", "s"), ("gamma_ft", "1/s"))
-       for e in ("min", "max")},
-}
+#: The unit each key is written in by :func:`example_toml` (the README's design-file units; a view
+#: of :mod:`nanofb._schema`). Each converts to the internal unit by a power of ten that pint
+#: applies exactly (tested).
+FILE_UNITS: dict[str, str] = _schema.FILE_UNITS
 
 
 def _number(value: float) -> str:
@@ -133,9 +125,29 @@ def _number(value: float) -> str:
 def _noise_line(key: str, value: float) -> str:
     """``sqrt_D = "..."`` when the square root prints exactly back to ``value``, else ``D = "..."``."""
     root = math.sqrt(value)
-    if square_of_decimal(root) == value:
-        return f'sqrt_{key} = "{_number(root)} {FILE_UNITS["sqrt_" + key]}"'
+    alt = next(a for a in _schema.key(key).aliases if a.name.startswith("sqrt_"))
+    if alt.to_base(root, {}) == value:
+        return f'{alt.name} = "{_number(root)} {alt.file_unit}"'
     return f'{key} = "{_number(value)} {FILE_UNITS[key]}"'
+
+
+def _section_lines(obj: object, section: str) -> list[str]:
+    """One line per key of ``section`` in schema order (:mod:`nanofb._schema`): a quantity in its
+    file unit (a noise as ``sqrt_`` when that prints exactly), a choice or boolean unless default."""
+    lines = []
+    for k in _schema.keys_of(section):
+        value = getattr(obj, k.name)
+        if value is None:
+            continue
+        if k.kind == "quantity":
+            root = any(a.name == f"sqrt_{k.name}" for a in k.aliases)
+            lines.append(_noise_line(k.name, value) if root else
+                         f'{k.name} = "{_number(value)} {FILE_UNITS[k.name]}"')
+        elif k.kind == "bool" and str(value).lower() != (k.default or "false"):
+            lines.append(f"{k.name} = {str(value).lower()}")
+        elif k.kind == "choice" and value != (k.default or k.choices[0]):
+            lines.append(f"{k.name} = {json.dumps(value)}")
+    return lines
 
 
 def example_toml(design: Design, *, description: str | None = None) -> str:
@@ -163,11 +175,11 @@ def example_toml(design: Design, *, description: str | None = None) -> str:
     ]
     if note:
         lines.append(f"description = {json.dumps(note)}")
-    p = design.plant
-    lines += ["", "[plant]"]
-    lines += [f'{k} = "{_number(getattr(p, k))} {FILE_UNITS[k]}"'
-              for k in ("k_c", "m", "F_f0", "F_f1", "F_f2", "v_1", "a")]
-    lines += [_noise_line("D_xi", p.D_xi), _noise_line("D_eta", p.D_eta)]
+    plant = _section_lines(design.plant, "plant")
+    if design.plant.temperature is not None:  # the temperature instead of the D_xi it gives
+        plant = [f'temperature = "{_number(design.plant.temperature)} K"' if ln.split(" = ")[0] in (
+            "D_xi", "sqrt_D_xi") else ln for ln in plant]
+    lines += ["", "[plant]"] + plant
     lines += ["", "[motion]", f'v_star = "{_number(design.motion.v_star)} {FILE_UNITS["v_star"]}"']
     lines += ["", "[controller]"]
     c = design.controller

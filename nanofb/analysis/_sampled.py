@@ -32,9 +32,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .._params import Design
-from ..check._html import result_html
-from ..estimators._loop_maps import settled_map
+from .._params import Design, resolve_Ts
+from ..estimators import settled_map
+from ..html import result_html
 from ..plot import PlotHandle
 
 if TYPE_CHECKING:
@@ -130,8 +130,7 @@ def settled_loop_map(design: Design, *, Ts: float | None = None) -> SettledLoopM
     -------
     SettledLoopMap
     """
-    c = design.controller
-    Ts = float(Ts) if Ts is not None else c.sample_period
+    Ts = resolve_Ts(design, Ts)
     if not Ts > 0:
         raise ValueError(f"Ts must be > 0, got {Ts}")
     A, B = settled_map(design, Ts)

@@ -46,7 +46,8 @@ def check_design(
     design : Design
         The design; the uncertainty conditions are evaluated only if it has an
         uncertainty section, the window-filter ones (:data:`WINDOW_CONDITIONS`) only
-        for the ``paper`` estimator.
+        for the ``paper`` estimator, ``weak_noise_velocity`` (needed to linearize ``ln v``) only
+        where the friction law is nonlinear (``[plant] friction`` other than ``linear``).
     margin : float, optional
         How many times smaller the left side of a ``"<<"`` condition must be
         (>= 1, default 10).
@@ -80,10 +81,14 @@ def check_design(
         raise TypeError(f"check_design expects a Design, got {type(design).__name__}")
     margin = parse_margin(margin)
     travel = default_travel(design) if travel is None else parse_travel(travel)
-    values = design.values()
+    # the calibration conditions need the law's structure and the spec's mean-error limit
+    values = {**design.values(), "ff": float(design.controller.feedforward),
+              "mean_error_max": design.spec_or_default.mean_error_limit(design)}
     names = condition_names(uncertain=design.uncertainty is not None)
     if design.controller.estimator != "paper":
         names = tuple(n for n in names if n not in WINDOW_CONDITIONS)
+    if design.plant.friction == "linear":  # friction linear at every velocity: no ln v to linearize
+        names = tuple(n for n in names if n != "weak_noise_velocity")
     conditions = tuple(
         evaluate_condition(n, values, margin=margin, travel=float(travel)) for n in names
     )

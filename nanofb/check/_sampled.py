@@ -22,8 +22,7 @@ import math
 import numpy as np
 
 from .._params import Design
-from ..estimators import FeedbackLaw, estimator_choice
-from ..estimators._loop_maps import frozen_radius, settled_map
+from ..estimators import FeedbackLaw, estimator_choice, frozen_radius, settled_map
 from ._result import Condition
 
 __all__ = ["sampled_conditions", "sampled_cost_note", "MAX_WINDOW_TAPS", "N_SAMPLED_PHASES"]

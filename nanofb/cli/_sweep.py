@@ -11,6 +11,7 @@ import json
 import os
 import sys
 
+from .. import _schema
 from .._inputs import resolve_design
 from .._io import atomic_savefig
 from .._params import DesignError
@@ -19,11 +20,9 @@ from ._simulate import _positive, _seed
 
 __all__ = ["register", "run"]
 
-_KEYS_HELP = ("KEY is any design-file key that nanofb check accepts, as section.name (controller.k_x, "
-              "controller.k_I, controller.T, controller.Ts, controller.gamma_ft, plant.D_xi, plant.F_f2, "
-              "uncertainty.Da, ...). MIN and MAX are plain numbers in the key's internal unit (the README's "
-              "design-file table: nm, nN, s, kg; N/m for k_x, N/(m s) for k_I, nN**2*s for D_xi) or quoted "
-              "quantities with units ('plant.F_f2:0 nN:15 nN:4'). N >= 1 values, linear unless "
+_KEYS_HELP = ("KEY is any number of a design file, as section.name: " + _schema.keys_help() + ". MIN and "
+              "MAX are plain numbers in the unit shown or quoted quantities with units "
+              "('plant.F_f2:0 nN:15 nN:4'). N >= 1 values, linear unless "
               "--xlog/--ylog (or --log for both; then MIN > 0).")
 
 
@@ -52,7 +51,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=_seed, default=0, help="seed, the same for every cell (default 0)")
     p.add_argument("--dt", type=_positive(float), default=None, help="base step [s] (default: automatic)")
     p.add_argument("--model", default="inertial", help="inertial or overdamped")
-    p.add_argument("--friction", default="smooth", help="smooth, paper or linear")
+    p.add_argument("--friction", default=None,
+                   help="smooth, paper or linear (default the design's [plant] friction)")
     p.add_argument("--scheme", default="exponential", help="exponential, euler or implicit")
     p.add_argument("--window", type=float, nargs=2, metavar=("T0", "T1"), default=None,
                    help="stationary window [s] of the metrics (default: second half)")
@@ -88,8 +88,7 @@ def _save_figure(fig, path: str) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``nanofb sweep``; returns the exit status."""
     # the sweep layer loads numba (via sim): kept out of `nanofb --help`
-    from ..sweep import METRICS, parse_axis, sweep
-    from ..sweep._plot import plot_sweep
+    from ..sweep import METRICS, parse_axis, plot_sweep, sweep
 
     try:
         x = parse_axis(args.x, log=args.xlog or args.log, option="--x")
@@ -106,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
     scheduler = args.scheduler
     if scheduler is not None:
         try:
-            from ..sim._dask import parse_scheduler  # Dask is optional: only with --scheduler
+            from ..sim.dask_backend import parse_scheduler  # Dask is optional: only with --scheduler
         except ImportError as exc:
             raise UsageError(f"--scheduler: {exc}") from None
         try:

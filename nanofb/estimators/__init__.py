@@ -36,16 +36,29 @@ from ._kalman import KalmanCoefficients as KalmanCoefficients
 from ._kalman import sampled_model as sampled_model
 from ._law import FeedbackLaw as FeedbackLaw
 from ._law import LawCoefficients as LawCoefficients
+from ._loop_maps import LoopMaps as LoopMaps
+from ._loop_maps import closed_loop_maps as closed_loop_maps
+from ._loop_maps import continuous_max_real as continuous_max_real
+from ._loop_maps import dlyap_balanced as dlyap_balanced
+from ._loop_maps import frozen_maps as frozen_maps
+from ._loop_maps import frozen_radius as frozen_radius
+from ._loop_maps import lattice_orbit as lattice_orbit
+from ._loop_maps import settled_map as settled_map
+from ._loop_maps import spectral_radius as spectral_radius
 from ._paper import PaperWindow as PaperWindow
 from ._paper import PaperWindowCoefficients as PaperWindowCoefficients
+from ._registry import ESTIMATOR_ENTRIES as ESTIMATOR_ENTRIES
+from ._registry import LINEAR_MODEL as LINEAR_MODEL
+from ._registry import EstimatorEntry as EstimatorEntry
+from ._registry import implementations as implementations
+from ._registry import load_implementation as load_implementation
+from ._registry import register_estimator as register_estimator
 
-#: Estimator choices by the name a design selects them with (``controller.estimator``).
+#: Estimator choices by the name a design selects them with (``controller.estimator``), a view of
+#: :data:`ESTIMATOR_ENTRIES` (the entries with a choice class of their own, no options bound).
 #: ``ideal`` is a labelled idealization (``realizable = False``) that a design may not choose.
 ESTIMATORS: dict[str, type[EstimatorChoice]] = {
-    "paper": PaperWindow,
-    "direct": Direct,
-    "kalman": Kalman,
-    "ideal": Ideal,
+    name: e.choice for name, e in ESTIMATOR_ENTRIES.items() if e.choice is not None and not e.choice_options
 }
 
 
@@ -84,6 +97,12 @@ def estimator_choice(estimator: str | EstimatorChoice, **params: Any) -> Estimat
 
 __all__ = [
     "ESTIMATORS",
+    "ESTIMATOR_ENTRIES",
+    "EstimatorEntry",
+    "LINEAR_MODEL",
+    "implementations",
+    "load_implementation",
+    "register_estimator",
     "INPUTS",
     "Direct",
     "DirectCoefficients",

@@ -8,14 +8,15 @@ from typing import Any
 
 import numpy as np
 
-from .._design_file import ACCEPTED_KEYS, parse_quantity
+from .. import _schema
+from .._inputs import parse_axis as read_axis
 from .._params import Design, DesignError, Uncertainty
 
 __all__ = ["SweepAxis", "parse_axis", "with_value", "key_unit", "SWEEP_KEYS"]
 
-#: Every key a sweep may vary (``section.name``, as in design files), with its internal unit.
-SWEEP_KEYS: dict[str, str] = {f"{sec}.{name}": unit for sec, keys in ACCEPTED_KEYS.items()
-                              for name, unit in keys.items()}
+#: Every key a sweep may vary (``section.name``, as in design files), with its internal unit: the
+#: quantities of :mod:`nanofb._schema` and their aliases (a choice or boolean is no axis).
+SWEEP_KEYS: dict[str, str] = _schema.SWEEP_KEYS
 
 
 def key_unit(key: str) -> str:
@@ -28,9 +29,10 @@ def key_unit(key: str) -> str:
 
 
 def _field(key: str) -> tuple[str, str]:
-    """(section, dataclass field) that ``key`` sets (``sqrt_D_xi`` sets ``D_xi``)."""
+    """(section, dataclass field) that ``key`` sets (an alias its key's: ``sqrt_D_xi`` sets ``D_xi``)."""
     sec, name = key.split(".", 1)
-    return sec, name[5:] if name.startswith("sqrt_") else name
+    found = _schema.alias(name)
+    return sec, name if found is None else found[0].name
 
 
 @dataclass(frozen=True)
@@ -108,41 +110,23 @@ class SweepAxis:
         return {"key": self.key, "unit": self.unit, "log": self.log, "values": list(self.values)}
 
 
-def _bound(text: str, key: str, option: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        pass
-    try:
-        return parse_quantity(text.strip(), SWEEP_KEYS[key], key)
-    except DesignError as exc:
-        raise DesignError(option, f"{key}: {exc.problem}") from None
-
-
 def parse_axis(text: str, *, log: bool = False, option: str = "--x") -> SweepAxis:
     """Parse ``KEY:MIN:MAX:N``; MIN and MAX are numbers in the key's internal unit or pint strings.
+
+    The text is read by :func:`nanofb._inputs.parse_axis` (the one parser of axes) over
+    :data:`SWEEP_KEYS`, with ``N >= 1`` and no sign check (a cell whose value makes an invalid
+    design records the reason).
 
     Raises
     ------
     DesignError
         Keyed by ``option``, naming the problem.
     """
-    parts = text.split(":")
-    if len(parts) != 4:
-        raise DesignError(option, f"expected KEY:MIN:MAX:N, got {text!r}")
-    key, lo, hi, n = (p.strip() for p in parts)
+    key, lo, hi, n = read_axis(text, option, keys=SWEEP_KEYS, n_min=1, n_max=None, check_sign=False,
+                               form="KEY:MIN:MAX:N")
     try:
-        key_unit(key)
-        n_i = int(n)
+        return SweepAxis.range(key, lo, hi, n, log=log)
     except DesignError as exc:
-        raise DesignError(option, f"{key}: {exc.problem}") from None
-    except ValueError:
-        raise DesignError(option, f"N must be an integer, got {n!r}") from None
-    try:
-        return SweepAxis.range(key, _bound(lo, key, option), _bound(hi, key, option), n_i, log=log)
-    except DesignError as exc:
-        if exc.key == option:
-            raise
         raise DesignError(option, f"{key}: {exc.problem}") from None
 
 
@@ -150,7 +134,8 @@ def with_value(design: Design, key: str, value: float) -> Design:
     """Copy of ``design`` with ``key`` set to ``value`` (internal unit).
 
     Controller keys go through :meth:`Design.with_gains` (a new ``T`` keeps ``T/Ts`` when ``Ts``
-    is explicit); ``sqrt_D_xi`` / ``sqrt_D_eta`` set ``D = value**2``; an ``uncertainty`` key on a
+    is explicit); an alias sets its key as a design file does (``sqrt_D_xi`` / ``sqrt_D_eta`` set
+    ``D = value**2``, squared on the decimal that prints ``value``); an ``uncertainty`` key on a
     design without that section adds one. The copy validates itself.
 
     Raises
@@ -160,10 +145,12 @@ def with_value(design: Design, key: str, value: float) -> Design:
     """
     sec, name = _field(key)
     value = float(value)
-    if name != key.split(".", 1)[1]:
-        if value < 0:
-            raise DesignError(key, f"must be >= 0, got {value:g}")
-        value = value * value
+    found = _schema.alias(key.split(".", 1)[1])
+    if found is not None:
+        alt = found[1]
+        if alt.sign == "nonnegative" and value < 0 or alt.sign == "positive" and not value > 0:
+            raise DesignError(key, f"must be {'>= 0' if alt.sign == 'nonnegative' else '> 0'}, got {value:g}")
+        value = alt.to_base(value, design.values())
     if sec == "controller":
         return design.with_gains(**{name: value})
     part = design.uncertainty if sec == "uncertainty" else getattr(design, sec)

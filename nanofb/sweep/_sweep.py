@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import inspect
 import json
 import math
 import sys
@@ -17,12 +16,19 @@ from .._config import open_progress_bar
 from .._design_file import design_to_toml
 from .._params import Design, DesignError
 from .._version import __version__
-from ..sim import CONTROLLERS, FRICTION_LAWS, MODELS, SCHEMES, CompiledController, ControllerEntry, simulate
-from ..sim._ensemble import default_dt
+from ..sim import (
+    CONTROLLERS,
+    FRICTION_LAWS,
+    MODELS,
+    SCHEMES,
+    CompiledController,
+    ControllerEntry,
+    SimSettings,
+)
 from ..validate import STICK_SLIP_THRESHOLD
 from ._axes import SweepAxis, parse_axis, with_value
 from ._cells import failed_record, run_cell
-from ._result import SweepResult, build_dataset
+from ._result import SweepResult, sweep_dataset
 from ._store import CellStore, fingerprint
 
 __all__ = ["sweep", "plan_cost"]
@@ -30,7 +36,7 @@ __all__ = ["sweep", "plan_cost"]
 #: simulate() keywords a sweep fixes itself or that make no sense per cell.
 _RESERVED = {"design", "controller", "n_paths", "t_end", "seed", "progress", "first_path", "scheduler",
              "chunk_paths"}
-_SIM_OPTIONS = set(inspect.signature(simulate).parameters) - _RESERVED
+_SIM_OPTIONS = set(SimSettings.KEYWORDS) - _RESERVED
 #: Reruns of a cell task that raised (not a design reason: those are recorded, never raised).
 RETRIES = 2
 
@@ -64,13 +70,20 @@ def _controller_name(controller: Any) -> str:
 
 def plan_cost(designs: dict[int, Design], n_paths: int, t_end: float,
               options: dict[str, Any]) -> dict[str, Any]:
-    """Cost of the cells ``designs``: base steps ``t_end/dt`` per path (refinement adds more) and samples."""
+    """Cost of the cells ``designs``: base steps ``t_end/dt`` per path (refinement adds more) and samples.
+
+    Each cell's step is that of its run (:meth:`nanofb.sim.SimSettings.resolve` with the sweep's
+    options, friction law, model and scheme included); a cell whose settings do not resolve is left out
+    (it fails with its reason when it runs).
+    """
     steps, samples = [], []
     for d in designs.values():
-        Ts = float(options["Ts"]) if options.get("Ts") is not None else d.controller.sample_period
-        dt = float(options["dt"]) if options.get("dt") is not None else default_dt(d, Ts)
-        steps.append(t_end / dt)
-        samples.append(t_end / Ts)
+        try:
+            s = SimSettings.resolve(d, n_paths=n_paths, t_end=t_end, progress=False, **options)
+        except DesignError:
+            continue
+        steps.append(t_end / s.dt)
+        samples.append(t_end / s.Ts)
     if not steps:
         return {"cells": 0, "paths_per_cell": n_paths, "base_steps_per_path": [0, 0], "path_steps": 0,
                 "samples_per_cell": [0, 0]}
@@ -154,7 +167,7 @@ def sweep(
         raise DesignError("y", f"{axes[1].key} sets the same parameter as x ({axes[0].key})")
     name = _controller_name(controller)
     for key, reg in (("model", MODELS), ("friction", FRICTION_LAWS), ("scheme", SCHEMES)):
-        if key in options and options[key] not in reg:
+        if options.get(key) is not None and options[key] not in reg:
             raise DesignError(key, f"unknown {key} {options[key]!r}; known: {', '.join(reg)}")
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**63:
         raise DesignError("seed", f"must be an integer in [0, 2**63), got {seed!r}")
@@ -168,7 +181,7 @@ def sweep(
         if not 0 <= window[0] < window[1] <= t_end:
             raise DesignError("window", f"need 0 <= T0 < T1 <= t_end = {t_end:g} s, got {window}")
     if scheduler is not None:
-        from ..sim._dask import parse_scheduler  # Dask is optional: only with a scheduler
+        from ..sim.dask_backend import parse_scheduler  # Dask is optional: only with a scheduler
 
         parse_scheduler(scheduler)
     echo = _stderr if verbose else None
@@ -202,7 +215,7 @@ def sweep(
     with contextlib.ExitStack() as stack:
         client = None
         if scheduler is not None and todo:  # connect (exit 2 when unreachable) before any work
-            from ..sim._dask import connect  # Dask is optional: only with a scheduler
+            from ..sim.dask_backend import connect  # Dask is optional: only with a scheduler
 
             client = stack.enter_context(connect(scheduler, echo=echo))
         for i in bad:  # cells whose design is invalid: recorded, never run
@@ -244,7 +257,7 @@ def sweep(
              "seeding": "every cell uses the same seed (common random numbers)",
              "units_system": "nm, nN, s, kg (1 nN = 1 kg nm/s^2); swept keys in the units of their 'units'",
              "cost": json.dumps(plan_cost(cells, int(n_paths), float(t_end), options))}
-    ds = build_dataset(axes, records, attrs)
+    ds = sweep_dataset(axes, records, attrs)
     return SweepResult(ds, cells_run=len(todo), cells_reused=reused, wall_time_s=wall)
 
 

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._params import Design, DesignError
-from ..check._html import result_html
+from ..html import result_html
 from ..plot import PlotHandle
 from ..sim import simulate
 
@@ -22,7 +22,7 @@ __all__ = ["ShortSim", "short_sim", "noisy_ensemble", "deterministic"]
 
 def deterministic(design: Design, *, offset: float = 0.0) -> Design:
     """``design`` without thermal and measurement noise, started ``offset`` [nm] off ``x*(0)``."""
-    plant = replace(design.plant, D_xi=0.0, D_eta=0.0)
+    plant = design.plant.noise_free()
     initial = replace(design.initial, x0=design.initial.x0 + float(offset))
     return replace(design, plant=plant, initial=initial)
 
@@ -95,7 +95,7 @@ def short_sim(
     offset: float | None = None,
     Ts: float | None = None,
     dt: float | None = None,
-    friction: str = "smooth",
+    friction: str | None = None,
     model: str = "inertial",
 ) -> ShortSim:
     """Short noise-free run of the nonlinear plant under the sampled-data controller.
@@ -118,7 +118,7 @@ def short_sim(
     Ts, dt : float, optional
         Controller period and base step [s] (simulator defaults ``T/100``, ``Ts/10``).
     friction, model : str, optional
-        Passed to :func:`nanofb.sim.simulate`.
+        Passed to :func:`nanofb.sim.simulate` (``friction`` default the design's ``[plant] friction``).
 
     Returns
     -------

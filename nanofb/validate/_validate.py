@@ -19,6 +19,11 @@ defaults where the design has no ``[spec]``):
 
 The default duration is ``10 tau`` of the slowest closed-loop time constant ``tau`` (at most 20 s);
 a shorter ``t_end`` than ``5 tau`` is warned about (:attr:`ValidationResult.notes`).
+
+The runs go nominal first, then the corners, then the samples. A run whose every path failed ends
+the validation there (:attr:`ValidationResult.stopped` names that run and the time its first path
+failed): the design is refused, and the remaining runs, each as hopeless and often slower (a
+diverging path refines its steps until the kernel's work limit stops it), are not made.
 """
 
 from __future__ import annotations
@@ -31,11 +36,12 @@ from typing import Any
 import numpy as np
 
 from .._inputs import InputError
-from .._params import Design, DesignError, Uncertainty
+from .._params import Design, DesignError, Spec, Uncertainty
 from .._ranges import check_ranges
 from ..analysis import sampled_cost_note, settled_loop_map
-from ..check import CheckResult, Condition, check_design, check_table_html
-from ..sim import MIN_STATIONARY_PATHS, design_controller
+from ..check import CheckResult, Condition, check_design
+from ..html import check_table_html
+from ..sim import MIN_STATIONARY_PATHS, SimResult, design_controller
 from ._metrics import stick_slip, stick_slip_window
 from ._runs import Runner, RunSettings
 from ._spec import Z95, SpecPrediction, default_t_end, round_to_samples, spec_prediction, upper_bound
@@ -57,6 +63,7 @@ class ValidationResult:
     prediction: SpecPrediction | None = None
     notes: tuple[str, ...] = ()
     robust: bool = False
+    stopped: str = ""
 
     @property
     def all_passed(self) -> bool:
@@ -76,12 +83,15 @@ class ValidationResult:
         d["t_end_s"] = self.t_end
         d["prediction"] = None if self.prediction is None else self.prediction.to_dict()
         d["notes"] = list(self.notes)
+        d["stopped"] = self.stopped or None
         d["runs"] = self.runs
         return d
 
     def summary_line(self) -> str:
         """One line: the verdict, and the uncertainty runs only for a robust spec."""
         verdict = "VALIDATED" if self.all_passed else "NOT validated"
+        if self.stopped:
+            return f"{verdict}: {self.stopped} (t_end = {self.t_end:.6g} s)"
         if not self.robust:
             return f"{verdict} against the spec (nominal plant, t_end = {self.t_end:.6g} s)"
         return (f"{verdict} against the spec on the nominal plant, {self.corners} uncertainty corners and "
@@ -153,6 +163,25 @@ def _hot_tip_hint(design: Design, controller: str) -> str:
             "(k_x > k_c, nanofb.analysis.settled_loop_map)")
 
 
+def _friction_note(design: Design, failed: int, n_paths: int) -> str | None:
+    """Why paths diverge under a nonlinear friction law on a hot tip, in one line (or ``None``).
+
+    The log law (``smooth``/``paper``) applied to the instantaneous velocity of a thermal tip whose
+    velocity spread ``sigma_v = sqrt(D_xi v*/(2 F_f1 m))`` exceeds ``v*/3`` gives little damping at high
+    speed and a Coulomb-like reversal near ``v = 0``: the tip runs hot (docs/design.md).
+    """
+    p = design.plant
+    if not failed or p.friction == "linear":
+        return None
+    sigma_v = math.sqrt(p.D_xi * design.motion.v_star / (2.0 * p.F_f1 * p.m))
+    if 3.0 * sigma_v < design.motion.v_star:
+        return None
+    return (f"{failed} of {n_paths} paths diverged under the {p.friction!r} friction law: the thermal "
+            f"sigma_v = {sigma_v:.3g} nm/s > v*/3 = {design.motion.v_star / 3:.3g} nm/s visits velocities "
+            "where the log law is far from linear (a hot tip); friction = \"linear\" is the tip with "
+            "friction linear about v* (fluctuation-dissipation consistent)")
+
+
 def _cond(name, passed, lhs, rhs, unit, desc, relation="<") -> Condition:
     ratio = lhs / rhs if rhs not in (0, 0.0) else math.inf
     return Condition(
@@ -167,6 +196,94 @@ def _cond(name, passed, lhs, rhs, unit, desc, relation="<") -> Condition:
         gain_dependent=True,
         description=desc,
     )
+
+
+def _prediction(design: Design, nominal: Design, entry: Any, controller: str | None,
+                notes: list[str]) -> SpecPrediction | None:
+    """The sampled loop's linear prediction for ``design`` where it applies (else None, with a note)."""
+    name = getattr(entry, "name", entry)
+    try:
+        known = ("paper", "direct", "kalman", "ideal", "analysis")
+        est = name if isinstance(entry, str) and name in known else None
+        cost = sampled_cost_note(nominal) if est in (None, "paper") else None
+        wanted = (est or controller is None) and not cost
+        with np.errstate(over="ignore", invalid="ignore"):  # extreme plants: an overflow is "unstable"
+            pred = spec_prediction(design, estimator=est) if wanted else None
+        if cost:
+            notes.append("no sampled-loop prediction: " + cost.split(": ", 1)[1].split("; ")[0])
+    except (DesignError, ValueError, np.linalg.LinAlgError) as exc:
+        pred = None
+        notes.append(f"no sampled-loop prediction: {exc}")
+    return pred
+
+
+def _run_conditions(d: Design, res: SimResult, tag: str, name: str, spec: Spec, limits: tuple[float, float],
+                    beside: str) -> list[Condition]:
+    """The spec's conditions on one run: no divergence, mean error, sigma_x and (if forbidden) stick-slip.
+
+    ``limits`` are the spec's mean-error and sigma_x limits [nm]; ``beside`` the linear prediction's
+    text for the sigma_x row (of the nominal plant's run).
+    """
+    lim_m, lim_s = limits
+    conds: list[Condition] = []
+    failed = res.ds.attrs["n_paths"] - res.n_ok
+    conds.append(
+        _cond(
+            f"no_divergence{tag}",
+            failed == 0,
+            failed,
+            1,
+            "paths",
+            f"paths that failed ({res.status_counts()}){_hot_tip_hint(d, name) if failed else ''}",
+        )
+    )
+    if res.n_ok < MIN_STATIONARY_PATHS:
+        return conds
+    st = res.stationary()
+    err, se = st["mean_error_nm"], st["mean_error_se_nm"]
+    ub = upper_bound(err, se)
+    conds.append(_cond(f"mean_error{tag}", ub <= lim_m, ub * 1e-9, lim_m * 1e-9, "m",
+                       f"|E(x) - x*| = {abs(err):.3g} nm + {Z95:.3g} SE ({se:.2g} nm) vs spec "
+                       f"mean_error_max; linear prediction 0 nm"))
+    sig, sse = st["sigma_x_nm"], st["sigma_x_se_nm"]
+    ub = upper_bound(sig, sse)
+    conds.append(_cond(f"sigma_x{tag}", ub <= lim_s, ub * 1e-9, lim_s * 1e-9, "m",
+                       f"sigma_x sim {sig:.3g} nm + {Z95:.3g} SE ({sse:.2g} nm) vs spec sigma_x_max"
+                       + beside))
+    if spec.stick_slip == "forbid":
+        slip = stick_slip(res, d, threshold=spec.stick_slip_threshold)
+        conds.append(
+            _cond(
+                f"no_stick_slip{tag}",
+                slip.present is False,
+                slip.index,
+                spec.stick_slip_threshold,
+                "1",
+                "max windowed velocity / v* (quarter lattice period window); fails when "
+                f"noise-dominated (noise floor {slip.noise_floor:.3g} v*)",
+            )
+        )
+    return conds
+
+
+def _duration(t_end: float | None, nominal: Design, Ts: float, pred: SpecPrediction | None,
+              notes: list[str]) -> float:
+    """``t_end`` checked against ``Ts`` (default 10 slowest time constants), with notes on its length."""
+    tau = pred.tau_slowest if pred is not None else math.inf
+    if t_end is None:
+        t_end = default_t_end(nominal, tau)
+    elif not (isinstance(t_end, int | float) and math.isfinite(t_end) and t_end > 0):
+        raise InputError("t_end", f"must be a positive number of seconds, got {t_end!r}")
+    elif abs(round_to_samples(t_end, Ts) - t_end) > 1e-9 * t_end:
+        raise InputError("t_end", f"{t_end:g} s must be a multiple of Ts = {Ts:g} s "
+                         f"(e.g. {round_to_samples(t_end, Ts):.9g} s)")
+    if math.isfinite(tau) and t_end < 5.0 * tau:
+        notes.append(f"t_end = {t_end:.4g} s is shorter than 5 tau = {5 * tau:.4g} s (slowest closed-loop "
+                     f"time constant tau = {tau:.4g} s): the stationary window may not be stationary")
+    elif not math.isfinite(tau) and pred is not None:
+        notes.append(f"the sampled loop is not stable (spectral radius {pred.spectral_radius:.6g} >= 1): "
+                     "no time constant to size t_end by")
+    return t_end
 
 
 def validate_design(
@@ -228,34 +345,9 @@ def validate_design(
     nominal = design.nominal()
     Ts = design.controller.sample_period
     entry = design_controller(**design.controller.choice()) if controller is None else controller
-    name = getattr(entry, "name", entry)
     notes: list[str] = []
-    try:
-        known = ("paper", "direct", "kalman", "ideal", "analysis")
-        est = name if isinstance(entry, str) and name in known else None
-        cost = sampled_cost_note(nominal) if est in (None, "paper") else None
-        wanted = (est or controller is None) and not cost
-        with np.errstate(over="ignore", invalid="ignore"):  # extreme plants: an overflow is "unstable"
-            pred = spec_prediction(design, estimator=est) if wanted else None
-        if cost:
-            notes.append("no sampled-loop prediction: " + cost.split(": ", 1)[1].split("; ")[0])
-    except (DesignError, ValueError, np.linalg.LinAlgError) as exc:
-        pred = None
-        notes.append(f"no sampled-loop prediction: {exc}")
-    tau = pred.tau_slowest if pred is not None else math.inf
-    if t_end is None:
-        t_end = default_t_end(nominal, tau)
-    elif not (isinstance(t_end, int | float) and math.isfinite(t_end) and t_end > 0):
-        raise InputError("t_end", f"must be a positive number of seconds, got {t_end!r}")
-    elif abs(round_to_samples(t_end, Ts) - t_end) > 1e-9 * t_end:
-        raise InputError("t_end", f"{t_end:g} s must be a multiple of Ts = {Ts:g} s "
-                         f"(e.g. {round_to_samples(t_end, Ts):.9g} s)")
-    if math.isfinite(tau) and t_end < 5.0 * tau:
-        notes.append(f"t_end = {t_end:.4g} s is shorter than 5 tau = {5 * tau:.4g} s (slowest closed-loop "
-                     f"time constant tau = {tau:.4g} s): the stationary window may not be stationary")
-    elif not math.isfinite(tau) and pred is not None:
-        notes.append(f"the sampled loop is not stable (spectral radius {pred.spectral_radius:.6g} >= 1): "
-                     "no time constant to size t_end by")
+    pred = _prediction(design, nominal, entry, controller, notes)
+    t_end = _duration(t_end, nominal, Ts, pred, notes)
     robust = spec.is_robust(design)
     settings = RunSettings(n_paths=n_paths, t_end=float(t_end), seed=seed, progress=progress, force=force,
                            scheduler=scheduler)
@@ -274,50 +366,46 @@ def validate_design(
         sx = "unstable" if pred.sigma_x_sampled is None else f"{pred.sigma_x_sampled:.3g} nm"
         beside = (f"; linear prediction: sampled loop ({pred.estimator}) {sx}, continuous "
                   f"{pred.sigma_x_continuous:.3g} nm")
-    conds: list[Condition] = []
-    for d in designs:
-        res = runner.run(d, entry)
-        tag = "" if d is nominal else f"@{d.name.split('[', 1)[-1].rstrip(']')}"
-        failed = res.ds.attrs["n_paths"] - res.n_ok
-        conds.append(
-            _cond(
-                f"no_divergence{tag}",
-                failed == 0,
-                failed,
-                1,
-                "paths",
-                f"paths that failed ({res.status_counts()}){_hot_tip_hint(d, name) if failed else ''}",
-            )
-        )
-        if res.n_ok < MIN_STATIONARY_PATHS:
-            continue
-        st = res.stationary()
-        err, se = st["mean_error_nm"], st["mean_error_se_nm"]
-        ub = upper_bound(err, se)
-        conds.append(_cond(f"mean_error{tag}", ub <= lim_m, ub * 1e-9, lim_m * 1e-9, "m",
-                           f"|E(x) - x*| = {abs(err):.3g} nm + {Z95:.3g} SE ({se:.2g} nm) vs spec "
-                           f"mean_error_max; linear prediction 0 nm"))
-        sig, sse = st["sigma_x_nm"], st["sigma_x_se_nm"]
-        ub = upper_bound(sig, sse)
-        conds.append(_cond(f"sigma_x{tag}", ub <= lim_s, ub * 1e-9, lim_s * 1e-9, "m",
-                           f"sigma_x sim {sig:.3g} nm + {Z95:.3g} SE ({sse:.2g} nm) vs spec sigma_x_max"
-                           + (beside if d is nominal else "")))
-        if spec.stick_slip == "forbid":
-            slip = stick_slip(res, d, threshold=spec.stick_slip_threshold)
-            conds.append(
-                _cond(
-                    f"no_stick_slip{tag}",
-                    slip.present is False,
-                    slip.index,
-                    spec.stick_slip_threshold,
-                    "1",
-                    "max windowed velocity / v* (quarter lattice period window); fails when "
-                    f"noise-dominated (noise floor {slip.noise_floor:.3g} v*)",
-                )
-            )
+    conds, stopped = _judge_runs(runner, designs, entry, spec, lim_m, lim_s, beside, notes)
     check = CheckResult(
         design=design.name, conditions=tuple(conds), margin=1.0, travel=design.motion.v_star * t_end * 1e-9
     )
     return ValidationResult(check=check, runs=runner.log, corners=len(box), samples=len(inside),
-                            t_end=float(t_end), prediction=pred, notes=tuple(notes), robust=robust)
+                            t_end=float(t_end), prediction=pred, notes=tuple(notes), robust=robust,
+                            stopped=stopped)
+
+
+def _judge_runs(runner: Runner, designs: list[Design], entry: Any, spec: Any, lim_m: float, lim_s: float,
+                beside: str, notes: list[str]) -> tuple[list[Condition], str]:
+    """Run each design (the nominal first) and judge it; stop at the first run whose every path failed.
+
+    Returns the conditions and, when it stopped early, the line saying so (else ``""``); a note on
+    the nominal run's friction law is appended to ``notes``.
+    """
+    nominal = designs[0]
+    name = getattr(entry, "name", entry)
+    conds: list[Condition] = []
+    stopped = ""
+    for i, d in enumerate(designs):
+        tag = "" if d is nominal else f"@{d.name.split('[', 1)[-1].rstrip(']')}"
+        res = runner.run(d, entry)
+        if d is nominal:
+            note = _friction_note(d, res.ds.attrs["n_paths"] - res.n_ok, int(res.ds.attrs["n_paths"]))
+            if note is not None:
+                notes.append(note)
+        conds += _run_conditions(d, res, tag, name, spec, (lim_m, lim_s), beside if d is nominal else "")
+        if res.n_ok == 0:  # every path failed: the design is refused, the other runs would say no more
+            stopped = _stop_note(res, d, i, len(designs))
+            break
+    return conds, stopped
+
+
+def _stop_note(res: Any, design: Design, index: int, n_runs: int) -> str:
+    """The line of a validation stopped early: which run diverged, when its first path failed."""
+    t = res.ds["failure_time"].values
+    first = float(np.nanmin(t)) if np.isfinite(t).any() else math.nan
+    which = "the nominal plant" if index == 0 else f"run {index + 1} of {n_runs}"
+    left = n_runs - index - 1
+    return (f"stopped early: every path of {design.name!r} ({which}) failed ({res.status_counts()}; the "
+            f"first at t = {first:.3g} s); {left} further run{'s' if left != 1 else ''} not made")
 
