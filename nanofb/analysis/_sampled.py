@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .._params import Design, resolve_Ts
+from ..estimators import settled_map
 from ..html import result_html
 from ..plot import PlotHandle
 
@@ -129,17 +130,10 @@ def settled_loop_map(design: Design, *, Ts: float | None = None) -> SettledLoopM
     -------
     SettledLoopMap
     """
-    c, k_c = design.controller, design.plant.k_c
     Ts = resolve_Ts(design, Ts)
     if not Ts > 0:
         raise ValueError(f"Ts must be > 0, got {Ts}")
-    g, h = c.k_x / k_c, c.k_I / k_c
-    if h == 0.0:
-        A = np.array([[-g]])
-        B = np.array([1.0])
-    else:
-        A = np.array([[-(g + 0.5 * h * Ts), -h], [Ts, 1.0]])
-        B = np.array([1.0, 0.0])
+    A, B = settled_map(design, Ts)
     eig = np.linalg.eigvals(A)
     return SettledLoopMap(
         matrix=A, noise_input=B, eigenvalues=eig, spectral_radius=float(np.max(np.abs(eig))),

@@ -1,7 +1,7 @@
 """The linearized closed loop as the sampled controller really runs it: stability and covariance.
 
 The one-sample maps (exact ZOH plant, integrate-and-dump reading, the estimator's own discrete
-dynamics, the trapezoidal integrator, the feed-forward) are assembled in :mod:`._sampled_maps`,
+dynamics, the trapezoidal integrator, the feed-forward) are assembled in :mod:`nanofb.estimators._loop_maps`,
 linearized on the tip's quasi-static lattice orbit.
 
 The lattice. With the feed-forward the law compensates the lattice curvature only at the
@@ -36,18 +36,21 @@ from typing import Any
 import numpy as np
 
 from .._params import Design, DesignError, resolve_Ts
-from ..estimators import EstimatorChoice, FeedbackLaw, estimator_choice, sample_tip
-from ..html import result_html
-from ..plot import plot_sampled_loop
-from ._sampled_maps import (
+from ..estimators import (
+    EstimatorChoice,
+    FeedbackLaw,
     LoopMaps,
     closed_loop_maps,
     continuous_max_real,
     dlyap_balanced,
+    estimator_choice,
     frozen_maps,
     lattice_orbit,
+    sample_tip,
     spectral_radius,
 )
+from ..html import result_html
+from ..plot import plot_sampled_loop
 
 __all__ = ["SampledLoopResult", "sampled_loop"]
 

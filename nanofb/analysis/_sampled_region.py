@@ -1,7 +1,7 @@
 """Stability regions of the sampled loop over two of ``k_x, k_I, Ts, T, gamma_ft`` and estimator parameters.
 
 Each grid point is judged by the largest spectral radius over ``n_phases`` frozen lattice phases
-of the one-sample map (:mod:`._sampled_maps`, linearized on the lattice orbit), beside the
+of the one-sample map (:mod:`nanofb.estimators._loop_maps`, linearized on the lattice orbit), beside the
 continuous-time region of the same law with ``xhat = x`` (the paper's analysis with the
 feed-forward on; the frozen-phase Prandtl-Tomlinson condition without it). The boundary
 ``rho = 1`` is refined by bisection on the grid lines (:func:`nanofb.analysis._curves.bisect_curves`).
@@ -18,13 +18,19 @@ from typing import Any
 import numpy as np
 
 from .. import _schema
-from .._params import Design, resolve_Ts
-from ..estimators import EstimatorChoice, FeedbackLaw, estimator_choice
+from .._params import Design, is_quantity, resolve_Ts
+from ..estimators import (
+    EstimatorChoice,
+    FeedbackLaw,
+    continuous_max_real,
+    estimator_choice,
+    frozen_maps,
+    spectral_radius,
+)
 from ..html import result_html
 from ..plot import plot_sampled_region
 from ._curves import Curve, bisect_curves
-from ._sampled_maps import continuous_max_real, frozen_maps, spectral_radius
-from ._stability_region import _is_log
+from ._stability_region import _internal, _is_log
 
 __all__ = ["SAMPLED_AXES", "SampledRegionResult", "sampled_region", "sampled_radius"]
 
@@ -278,6 +284,8 @@ def sampled_region(
         raise TypeError(
             f"unknown parameter(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(allowed))}"
         )
+    # pint quantities in the parameter's internal unit (Q_(1000, "mN/m") is 1 N/m), or refused
+    axes_and_params = {k: (_internal(v, k) if is_quantity(v) else v) for k, v in axes_and_params.items()}
     arrays = {k: np.asarray(v, dtype=float) for k, v in axes_and_params.items() if np.ndim(v) == 1}
     fixed = {k: v for k, v in axes_and_params.items() if np.ndim(v) == 0}
     if len(arrays) != 2:

@@ -36,6 +36,15 @@ from ._kalman import KalmanCoefficients as KalmanCoefficients
 from ._kalman import sampled_model as sampled_model
 from ._law import FeedbackLaw as FeedbackLaw
 from ._law import LawCoefficients as LawCoefficients
+from ._loop_maps import LoopMaps as LoopMaps
+from ._loop_maps import closed_loop_maps as closed_loop_maps
+from ._loop_maps import continuous_max_real as continuous_max_real
+from ._loop_maps import dlyap_balanced as dlyap_balanced
+from ._loop_maps import frozen_maps as frozen_maps
+from ._loop_maps import frozen_radius as frozen_radius
+from ._loop_maps import lattice_orbit as lattice_orbit
+from ._loop_maps import settled_map as settled_map
+from ._loop_maps import spectral_radius as spectral_radius
 from ._paper import PaperWindow as PaperWindow
 from ._paper import PaperWindowCoefficients as PaperWindowCoefficients
 from ._registry import ESTIMATOR_ENTRIES as ESTIMATOR_ENTRIES
