@@ -22,6 +22,8 @@ of the file, a parent that is a file, no write permission).
 from __future__ import annotations
 
 import os
+import secrets
+import stat
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -29,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "atomic_savefig", "output_path",
-           "output_dir", "OutputPathError"]
+           "output_dir", "OutputPathError", "private_key"]
 
 
 class OutputPathError(OSError):
@@ -219,3 +221,64 @@ def _keep_mode(target: Path, tmp: Path) -> None:
         os.chmod(tmp, mode)
     except OSError:
         pass
+
+
+# ------------------------------------------------------------ private key
+def private_key(path: str | os.PathLike[str], *, nbytes: int = 32) -> bytes:
+    """The secret key stored at ``path``, created there (``secrets``, mode 0600) on first use.
+
+    The file is trusted only if it is a regular file (not a symbolic link) of
+    exactly ``nbytes`` bytes, owned by this user and unreadable by group and
+    others; any other file there is replaced by a fresh key (whatever it
+    authenticated is then rebuilt). Creation is race-free: the key is written to
+    a private temporary file (``mkstemp`` creates it 0600) and hard-linked to
+    ``path``, which fails if another process created the key first -- then its
+    key is read and used.
+
+    Raises
+    ------
+    OSError
+        The folder cannot be created or written (then nothing can be authenticated).
+    """
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    for _ in range(4):
+        key = _read_key(target, nbytes)
+        if key is not None:
+            return key
+        fresh = secrets.token_bytes(nbytes)
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(fresh)
+                fh.flush()
+                os.fsync(fh.fileno())
+            if target.exists() or target.is_symlink():  # untrusted (checked above): replace it
+                os.replace(tmp_name, target)
+                return fresh
+            try:
+                os.link(tmp_name, target)
+            except FileExistsError:  # another process created it first: read theirs
+                continue
+            return fresh
+        finally:
+            Path(tmp_name).unlink(missing_ok=True)
+    raise OSError(f"cannot create the key {str(target)!r}")
+
+
+def _read_key(path: Path, nbytes: int) -> bytes | None:
+    """The key at ``path`` if the file is trustworthy (see :func:`private_key`), else ``None``."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+    except FileNotFoundError:
+        return None
+    except OSError:  # a symbolic link (ELOOP) or unreadable: not ours
+        return None
+    with os.fdopen(fd, "rb") as fh:
+        st = os.fstat(fh.fileno())
+        data = fh.read(nbytes + 1)
+    owner_ok = not hasattr(os, "geteuid") or st.st_uid == os.geteuid()
+    private = os.name != "posix" or not st.st_mode & 0o077
+    if stat.S_ISREG(st.st_mode) and owner_ok and private and len(data) == nbytes:
+        return data
+    return None

@@ -28,7 +28,6 @@ from typing import Any
 
 import pint
 
-from ._config import cache_enabled
 from ._params import DesignError
 
 __all__ = ["parse_quantity", "parse_magnitude_unit", "MAX_QUANTITY_CHARS", "MAX_EXPONENT"]
@@ -46,12 +45,14 @@ _TOKEN = re.compile(r"\s*(?:(?P<name>[^\W\d]\w*)|(?P<num>\d+(?:\.\d*)?(?:[eE][+-
 
 @lru_cache(maxsize=1)
 def _ureg() -> pint.UnitRegistry:
-    if not cache_enabled():
-        return pint.UnitRegistry()
-    try:  # pint's own parsed-definitions cache: 10x faster registry start
-        return pint.UnitRegistry(cache_folder=":auto:")
-    except Exception:  # an unwritable cache folder must not stop a check
-        return pint.UnitRegistry()
+    """pint's registry, built from its definition files on every start.
+
+    Never with ``cache_folder``: pint's cache holds pickles (under
+    ``$XDG_CACHE_HOME/pint`` for ``":auto:"``, outside nanofb's cache), and a
+    planted pickle there ran its code on the next ``nanofb check``. Unpickling
+    cannot be made safe, so the registry is parsed from pint's own text files.
+    """
+    return pint.UnitRegistry(cache_folder=None)
 
 
 def _show(text: Any) -> str:

@@ -77,9 +77,12 @@ def _split(path: Path) -> tuple[dict, bytes]:
     return json.loads(head), payload
 
 
-def _join(path: Path, header: dict, payload: bytes, *, fix_sha: bool = True) -> None:
-    if fix_sha:
-        header = {**header, "sha256": hashlib.sha256(payload).hexdigest()}
+def _join(path: Path, header: dict, payload: bytes, *, fix_mac: bool = True) -> None:
+    """Write an entry; ``fix_mac``: with a valid MAC (as if the secret had leaked: tests the decoder)."""
+    if fix_mac:
+        fields = header["entry"], header["key"], header["fingerprint"]
+        mac = _cache.entry_mac(_cache._secret(), *fields, payload)
+        header = {**header, "hmac": mac}
     path.write_bytes(_cache._MAGIC + json.dumps(header).encode() + b"\n" + payload)
 
 
@@ -393,3 +396,122 @@ def test_cli_cold_and_warm_runs_print_the_same(tmp_path):
     assert cold.stderr == warm.stderr == ""
     assert json.loads(cold.stdout)["conditions"] and warm.stdout == cold.stdout
     assert entries and [p.stat().st_mtime_ns for p in entries] == stamps  # read, not rewritten
+
+
+# ------------------------------------------------------------ issue 22: planted code, keyed entries
+def _plant_condition_sides(sentinel: Path, *, mac: bool) -> Path:
+    """The issue's entry: ``condition_sides`` with a ``["str", code]`` node as a side.
+
+    ``mac=False``: the header carries the SHA-256 of the payload, recomputed (all
+    an attacker without the secret can do; format 2 accepted it). ``mac=True``:
+    a valid HMAC too, as if the secret had leaked, so the decoder itself is tested.
+    """
+    from nanofb.symbolic._serial import encode
+
+    sides = dict(condition_sides())
+    path = condition_sides.cache_path()
+    code = f"__import__('pathlib').Path({str(sentinel)!r}).touch() or 1"
+    sides["filtering"] = (code, sides["filtering"][1])
+    payload = json.dumps(encode(sides), separators=(",", ":")).encode()
+    header = {**_split(path)[0], "sha256": hashlib.sha256(payload).hexdigest()}
+    if mac:
+        _join(path, header, payload)
+    else:
+        header.pop("hmac")
+        path.write_bytes(_cache._MAGIC + json.dumps(header).encode() + b"\n" + payload)
+    return path
+
+
+@pytest.mark.parametrize("mac", [False, True], ids=["sha256 recomputed", "valid hmac"])
+def test_planted_sympify_string_in_condition_sides_never_runs(cache, tmp_path, mac):
+    from nanofb._presets import preset
+    from nanofb.check import _conditions as check_conditions
+    from nanofb.check import check_design
+
+    good = canonical_form(condition_sides())
+    sentinel = tmp_path / "sentinel"
+    path = _plant_condition_sides(sentinel, mac=mac)
+    _forget()
+    check_conditions._specs.cache_clear()
+    try:
+        before = _cache.cache_stats()
+        assert canonical_form(condition_sides()) == good
+        check_design(preset("paper-feedback"))  # the path of `nanofb check` (sympify at _conditions.py:50)
+    finally:
+        check_conditions._specs.cache_clear()
+    assert not sentinel.exists()
+    assert _delta(before, "corrupt") == 1
+    assert b"__import__" not in path.read_bytes()  # derived again and overwritten
+
+
+def test_a_string_is_never_sympified_by_the_condition_table():
+    from nanofb.check._conditions import _as_expr
+
+    with pytest.raises(TypeError, match="got str"):
+        _as_expr("__import__('os')")
+    assert _as_expr(2) == sp.Integer(2) and _as_expr(x) is x
+
+
+@pytest.mark.parametrize("table", [
+    {"nodes": [["str", "x + 1"], ["mat", "ImmutableDenseMatrix", 1, 1, [0]]], "root": 1},
+    {"nodes": [["str", "x + 1"], ["tuple", [0]]], "root": 1},
+    {"nodes": [["str", "k"], ["str", "x + 1"], ["dict", [[0, 1]]]], "root": 2},
+    {"nodes": [["str", "x + 1"]], "root": 0},
+], ids=["matrix entry", "tuple item", "dict value", "root"])
+def test_decoder_refuses_strings_where_an_expression_may_stand(table):
+    from nanofb.symbolic._serial import decode
+
+    with pytest.raises(ValueError):
+        decode(table)
+
+
+def test_entry_written_under_another_secret_is_rebuilt(cache):
+    good = _toy()
+    (cache.parent / "secret").unlink()
+    _cache._SECRETS.clear()  # as a new installation would: another key
+    _forget()
+    before = _cache.cache_stats()
+    assert sp.srepr(_toy()) == sp.srepr(good) and _delta(before, "corrupt") == 1 and CALLS["n"] == 2
+
+
+def test_secret_is_private_and_an_untrusted_one_is_replaced(cache, tmp_path):
+    from nanofb._io import private_key
+
+    _toy()
+    secret = cache.parent / "secret"
+    assert secret.stat().st_mode & 0o777 == 0o600 and len(secret.read_bytes()) == 32
+    key = secret.read_bytes()
+    assert private_key(secret) == key  # stable
+    secret.chmod(0o644)  # readable by others: not a secret any more
+    fresh = private_key(secret)
+    assert fresh != key and secret.stat().st_mode & 0o777 == 0o600
+    known = tmp_path / "known"
+    known.write_bytes(b"k" * 32)
+    known.chmod(0o600)
+    secret.unlink()
+    secret.symlink_to(known)  # a link to a key someone else knows
+    assert private_key(secret) != b"k" * 32 and not secret.is_symlink() and known.read_bytes() == b"k" * 32
+
+
+def test_planted_pint_pickle_is_never_loaded(tmp_path):
+    """The issue's pint payload: a pickle in ``$XDG_CACHE_HOME/pint`` ran on the next ``nanofb check``."""
+    sentinel = tmp_path / "sentinel"
+    xdg = tmp_path / "xdg"
+    code = f"""
+import os, pathlib, pickle, pint
+class Evil:
+    def __reduce__(self):
+        return pathlib.Path.touch, (pathlib.Path({str(sentinel)!r}),)
+pint.UnitRegistry(cache_folder=":auto:")  # let pint create its cache files, then poison every one
+for p in pathlib.Path({str(xdg)!r}).rglob("*"):
+    if p.is_file():
+        p.write_bytes(pickle.dumps(Evil()))
+"""
+    env = {**os.environ, "XDG_CACHE_HOME": str(xdg), "NANOFB_CACHE_DIR": str(tmp_path / "cache")}
+    subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=120)
+    assert any(p.is_file() for p in xdg.rglob("*")) and not sentinel.exists()
+    out = subprocess.run([sys.executable, "-c", "from nanofb._quantity import parse_quantity as q; "
+                          "print(q('1.5 nm', 'nm', 'a'))"], env=env, capture_output=True, text=True,
+                         timeout=120, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    assert not sentinel.exists()

@@ -46,8 +46,17 @@ class _Spec:
     sides: Callable[[Mapping[str, float], float], tuple[float, float, frozenset]]
 
 
+def _as_expr(x: object) -> sp.Basic:
+    """A derived side as a sympy object; never parses text (a string is refused, not sympified)."""
+    if isinstance(x, sp.Basic):
+        return x
+    if isinstance(x, int | float) and not isinstance(x, bool):
+        return sp.Integer(x) if isinstance(x, int) else sp.Float(x)
+    raise TypeError(f"a condition side must be a sympy expression, got {type(x).__name__}")
+
+
 def _expr_sides(lhs: sp.Expr, rhs: sp.Expr) -> Callable:
-    lhs, rhs = sp.sympify(lhs), sp.sympify(rhs)
+    lhs, rhs = _as_expr(lhs), _as_expr(rhs)
     symbols = frozenset(x.name for x in (lhs.free_symbols | rhs.free_symbols))
 
     def sides(values: Mapping[str, float], travel: float) -> tuple[float, float, frozenset]:

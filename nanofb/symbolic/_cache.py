@@ -18,23 +18,39 @@ Where and when
   setting is read by :func:`nanofb._config.cache_enabled`.
 * Every entry records the :func:`source_fingerprint` -- a SHA-256 of the
   source files of ``nanofb/symbolic`` (every derivation lives there), the sympy, mpmath
-  and Python versions and the cache format -- and a SHA-256 of its payload. An
-  entry whose fingerprint differs (stale) or whose payload does not check or
-  load (corrupt) is ignored, derived again and overwritten.
+  and Python versions and the cache format -- and an HMAC of its payload (see
+  below). An entry whose fingerprint differs (stale) or whose payload does not
+  authenticate or load (corrupt) is ignored, derived again and overwritten.
 * Writes go to a temporary file in the same folder, then ``os.replace``
   (:func:`nanofb._io.atomic_write_bytes`): readers see the old entry or the new
   one, never a partial one. A cache that cannot be written (read-only home)
   only costs the derivation.
 
-Data only
----------
+Data only, and authenticated
+----------------------------
 An entry is JSON: a header line and a node table (:mod:`nanofb.symbolic._serial`)
 that names sympy classes from a fixed allow-list, symbols with their
 assumptions, exact numbers, and the dataclasses and functions of
-``nanofb.symbolic``. Loading it builds those objects and nothing else: there is
-no pickle and no ``eval``/``sympify`` of text, so a planted entry cannot run
-code. An entry that does not parse, names anything outside the allow-list or
-whose checksum fails is ignored, derived again and overwritten.
+``nanofb.symbolic``. Loading it builds those objects and nothing else: no
+pickle, no ``eval``, and no text is ever handed to ``sympify`` -- a string node
+may only be a dict key or a dataclass field declared ``str``, and every
+argument of an operation or a matrix must itself be a rebuilt sympy object.
+(Before format 3 a string could sit where an expression belongs; the first
+``sympify`` downstream, e.g. in ``nanofb check``, then parsed it as Python and a
+planted ``__import__('os').system(...)`` ran. The SHA-256 in the header did not
+stop it: it had no key, so whoever can write the folder can recompute it.)
+
+A checksum alone authenticates nothing, so every entry also carries an
+HMAC-SHA256 of its name, key, fingerprint and payload under a per-installation
+secret: 32 bytes from :mod:`secrets`, created on first use in
+``<cache dir>/secret`` with mode 0600 (:func:`nanofb._io.private_key`; a file
+there that is a link, not owned by this user, readable by others or of the
+wrong size is replaced, which invalidates every entry). An entry whose MAC does
+not verify -- planted, edited, or written under another secret -- is counted
+``corrupt``, derived again and overwritten, without its payload being decoded.
+When the secret cannot be read or created the disk is not used at all (derive
+every time). What this does not stop: a process of the same user, which can
+read the secret (it can run code as that user anyway).
 
 Exactness
 ---------
@@ -50,6 +66,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import hashlib
+import hmac
 import inspect
 import json
 import logging
@@ -62,7 +79,7 @@ import mpmath
 import sympy as sp
 
 from .._config import cache_dir, cache_enabled
-from .._io import atomic_write_bytes
+from .._io import atomic_write_bytes, private_key
 from ._serial import decode, encode
 
 __all__ = [
@@ -77,11 +94,13 @@ __all__ = [
 
 _log = logging.getLogger("nanofb.cache")
 
-#: Version of the entry layout (2: JSON node tables of :mod:`._serial`; 1 was pickle).
-CACHE_FORMAT = 2
+#: Version of the entry layout (3: HMAC-authenticated node tables, strings only as keys and ``str``
+#: fields; 2: JSON node tables of :mod:`._serial` with an unkeyed SHA-256; 1 was pickle).
+CACHE_FORMAT = 3
 _MAGIC = b"nanofb-symbolic-cache\n"
 _SUFFIX = ".json"
 _SUBDIR = "symbolic"
+_SECRET = "secret"
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -195,6 +214,32 @@ def _loads(data: bytes) -> Any:
     return decode(json.loads(data.decode("utf-8")))
 
 
+# ------------------------------------------------------------ authentication
+_SECRETS: dict[str, bytes] = {}
+
+
+def _secret() -> bytes | None:
+    """The per-installation key (see module notes), or ``None`` when it cannot be had."""
+    path = cache_dir() / _SECRET
+    if str(path) not in _SECRETS:
+        try:
+            _SECRETS[str(path)] = private_key(path)
+        except OSError as exc:
+            _STATS["write_errors"] += 1
+            _log.debug("no cache secret (%s): the disk cache is not used", exc)
+            return None
+    return _SECRETS[str(path)]
+
+
+def entry_mac(secret: bytes, name: str, key_hash: str, fingerprint: str, payload: bytes) -> str:
+    """HMAC-SHA256 (hex) of an entry under ``secret``: name, key, fingerprint and payload."""
+    mac = hmac.new(secret, digestmod=hashlib.sha256)
+    for part in (name.encode(), key_hash.encode(), fingerprint.encode()):
+        mac.update(len(part).to_bytes(8, "big") + part)
+    mac.update(payload)
+    return mac.hexdigest()
+
+
 # ---------------------------------------------------------------- entries
 def _entry_path(name: str, key_hash: str) -> Path:
     return cache_dir() / _SUBDIR / f"{name}-{key_hash[:20]}{_SUFFIX}"
@@ -206,8 +251,8 @@ _LOAD_ERRORS = (ValueError, TypeError, KeyError, IndexError, AttributeError, Rec
                 ZeroDivisionError, MemoryError)
 
 
-def _read(path: Path, name: str, key_hash: str) -> tuple[str, Any]:
-    """``("hit", value)``, ``("miss" | "stale" | "corrupt", None)``."""
+def _read(path: Path, name: str, key_hash: str, secret: bytes) -> tuple[str, Any]:
+    """``("hit", value)``, ``("miss" | "stale" | "corrupt", None)``; decodes only an authentic payload."""
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
@@ -227,7 +272,10 @@ def _read(path: Path, name: str, key_hash: str) -> tuple[str, Any]:
     payload = raw[head_end + 1:]
     if header.get("fingerprint") != source_fingerprint():
         return "stale", None
-    if header.get("sha256") != hashlib.sha256(payload).hexdigest():
+    mac = header.get("hmac")
+    expected = entry_mac(secret, name, key_hash, source_fingerprint(), payload)
+    if not isinstance(mac, str) or not hmac.compare_digest(mac, expected):
+        _log.debug("%s does not authenticate: deriving", path)
         return "corrupt", None
     try:
         return "hit", _loads(payload)
@@ -236,7 +284,7 @@ def _read(path: Path, name: str, key_hash: str) -> tuple[str, Any]:
         return "corrupt", None
 
 
-def _write(path: Path, name: str, key_hash: str, value: Any) -> None:
+def _write(path: Path, name: str, key_hash: str, value: Any, secret: bytes) -> None:
     try:
         payload = _dumps(value)
         exact = canonical_form(_loads(payload)) == canonical_form(value)
@@ -247,8 +295,9 @@ def _write(path: Path, name: str, key_hash: str, value: Any) -> None:
         _STATS["not_exact"] += 1
         _log.debug("%s does not round-trip exactly: not cached", name)
         return
-    header = {"entry": name, "key": key_hash, "fingerprint": source_fingerprint(),
-              "sha256": hashlib.sha256(payload).hexdigest(), "sympy": sp.__version__}
+    fp = source_fingerprint()
+    header = {"entry": name, "key": key_hash, "fingerprint": fp,
+              "hmac": entry_mac(secret, name, key_hash, fp, payload), "sympy": sp.__version__}
     data = _MAGIC + json.dumps(header).encode() + b"\n" + payload
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -300,17 +349,18 @@ def disk_cached(func: F) -> F:
         key = key_of(args, kwargs)
         if key in memo:
             return memo[key]
-        if not cache_enabled():
+        secret = _secret() if cache_enabled() else None
+        if secret is None:
             value = memo[key] = func(*args, **kwargs)
             return value
         path = _entry_path(name, key)
-        status, value = _read(path, name, key)
+        status, value = _read(path, name, key, secret)
         _STATS[_COUNTER[status]] += 1
         if status != "hit":
             if status != "miss":
                 _log.debug("%s entry %s: deriving again", status, path)
             value = func(*args, **kwargs)
-            _write(path, name, key, value)
+            _write(path, name, key, value, secret)
         memo[key] = value
         return value
 

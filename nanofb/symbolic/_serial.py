@@ -20,12 +20,17 @@ subexpression shared by several trees is stored once:
 ``["poly", i, [gen, ...]]``, ``["mat", class, rows, cols, [i, ...]]``
     ``Poly(expr, *gens)`` and dense matrices.
 ``["str", s]``, ``["pyint", "digits"]``, ``["float", repr]``, ``["bool", b]``, ``["none"]``
+    A string node may be referred to only as a dict key or as a dataclass field
+    declared ``str``: never as an argument of an operation, a matrix entry, a
+    list/tuple item or a dict value, where a later ``sympify`` would parse it.
 ``["tuple", [i, ...]]``, ``["list", [i, ...]]``, ``["dict", [[k, v], ...]]``
 ``["dc", "module.Class", {field: i}]``
     A dataclass of a module of ``nanofb.symbolic`` that is already imported.
 
-Anything else, an index that does not point backwards, or a value of the wrong
-type raises :class:`ValueError` (the cache then derives the entry again).
+Anything else, an index that does not point backwards, a string where an
+expression may stand, or a value of the wrong type raises :class:`ValueError`
+(the cache then derives the entry again). No text is ever parsed: symbols are
+built by name, numbers from digit strings, classes looked up in the allow-list.
 """
 
 from __future__ import annotations
@@ -176,9 +181,16 @@ def decode(table: Any) -> Any:
     nodes = table["nodes"]
     out: list[Any] = []
 
-    def ref(i: Any) -> Any:
+    def text_ref(i: Any) -> Any:
+        """A node that may be a string (a dict key, a ``str`` field)."""
         _want(isinstance(i, int) and not isinstance(i, bool) and 0 <= i < len(out), "bad node reference")
         return out[i]
+
+    def ref(i: Any) -> Any:
+        """A node that may not be a string (it could reach ``sympify``)."""
+        value = text_ref(i)
+        _want(not isinstance(value, str), "a string where a value belongs")
+        return value
 
     def refs(items: Any) -> list:
         _want(isinstance(items, list), "bad node list")
@@ -186,12 +198,12 @@ def decode(table: Any) -> Any:
 
     for node in nodes:
         _want(isinstance(node, list) and node and isinstance(node[0], str), "bad node")
-        out.append(_node(node, ref, refs))
+        out.append(_node(node, ref, refs, text_ref))
     root = table.get("root")
     return ref(root)
 
 
-def _node(node: list, ref: Any, refs: Any) -> Any:
+def _node(node: list, ref: Any, refs: Any, text_ref: Any) -> Any:
     kind, args = node[0], node[1:]
     if kind == "sym":
         _want(len(args) == 2 and isinstance(args[0], str) and isinstance(args[1], dict), "bad symbol")
@@ -232,21 +244,23 @@ def _node(node: list, ref: Any, refs: Any) -> Any:
         _want(len(args) == 4 and args[0] in _MATRICES, "bad matrix")
         rows, cols, entries = args[1], args[2], refs(args[3])
         _want(isinstance(rows, int) and isinstance(cols, int) and rows * cols == len(entries), "bad matrix")
+        _want(all(isinstance(e, sp.Basic) for e in entries), "bad matrix entry")
         return _MATRICES[args[0]](rows, cols, entries)
     if kind == "dc":
         _want(len(args) == 2 and isinstance(args[1], dict), "bad dataclass")
         cls = _local_class(args[0], None)
         fields = {f.name: f for f in dataclasses.fields(cls)}
         _want(set(args[1]) == set(fields), "dataclass fields differ")
-        values = {k: ref(i) for k, i in args[1].items()}
+        values = {k: text_ref(i) if fields[k].type in ("str", str) else ref(i) for k, i in args[1].items()}
+        _want(all(isinstance(values[k], str) for k in values if fields[k].type in ("str", str)), "bad field")
         obj = object.__new__(cls)  # the stored fields as they were: no __init__/__post_init__ to re-run
         for k, v in values.items():
             object.__setattr__(obj, k, v)
         return obj
-    return _plain(kind, args, ref, refs)
+    return _plain(kind, args, ref, refs, text_ref)
 
 
-def _plain(kind: str, args: list, ref: Any, refs: Any) -> Any:
+def _plain(kind: str, args: list, ref: Any, refs: Any, text_ref: Any) -> Any:
     if kind == "str":
         _want(len(args) == 1 and isinstance(args[0], str), "bad string")
         return args[0]
@@ -273,7 +287,7 @@ def _plain(kind: str, args: list, ref: Any, refs: Any) -> Any:
         out = {}
         for pair in args[0]:
             _want(isinstance(pair, list) and len(pair) == 2, "bad dict item")
-            key = ref(pair[0])
+            key = text_ref(pair[0])
             _want(isinstance(key, str | int | float | bool | tuple | sp.Basic) or key is None, "bad dict key")
             out[key] = ref(pair[1])
         return out
