@@ -19,6 +19,7 @@ import argparse
 import importlib
 import sys
 import traceback
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -108,7 +109,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return int(args.func(args))
+        with warnings.catch_warnings():
+            _one_line_warnings(args.command)
+            return int(args.func(args))
     except InputError as exc:
         print(f"nanofb {args.command}: error: {flag_of(exc.option)}: {exc.problem}", file=sys.stderr)
         return 2
@@ -126,6 +129,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except Exception as exc:  # a bug, not bad input: one line, the traceback on request
         return _internal_error(args, exc)
+
+
+def _one_line_warnings(command: str) -> None:
+    """Inside :func:`main`: nanofb's own warnings (a recomputed sweep cell, ...) as one stderr line each."""
+    warnings.filterwarnings("default", category=UserWarning, module=r"nanofb\.")
+
+    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+             file: object = None, line: str | None = None) -> None:
+        if issubclass(category, UserWarning) and Path(filename).parent.as_posix().find("/nanofb") >= 0:
+            print(f"nanofb {command}: warning: {' '.join(str(message).split())}", file=sys.stderr)
+        else:
+            sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+    warnings.showwarning = show
 
 
 def _internal_error(args: argparse.Namespace, exc: BaseException) -> int:

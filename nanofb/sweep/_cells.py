@@ -1,8 +1,18 @@
-"""One sweep cell: an ensemble of one design, reduced to its metrics (a JSON-ready record)."""
+"""One sweep cell: an ensemble of one design, reduced to its metrics (a JSON-ready record).
+
+A record read back from the cell store is trusted only after :func:`verify_record`: its
+checksum (:func:`record_checksum`, a SHA-256 over the record's content, which holds the
+fingerprint of the sweep's settings) and the schema of its values -- exactly the keys
+:func:`run_cell` writes, each of its type, the metrics finite (or ``None``), standard errors,
+``sigma_x`` and wall time not negative, the status counts known statuses summing to the
+sweep's ``n_paths``, and a failure consistent with them.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import json
 import math
 import time
 from collections.abc import Iterator
@@ -14,7 +24,7 @@ from .._params import Design, DesignError
 from ..sim import MIN_STATIONARY_PATHS, REASONS, simulate
 from ..validate import STICK_SLIP_THRESHOLD, stick_slip
 
-__all__ = ["METRICS", "STICK_SLIP_FLAGS", "run_cell", "failed_record"]
+__all__ = ["METRICS", "STICK_SLIP_FLAGS", "run_cell", "failed_record", "record_checksum", "verify_record"]
 
 #: Float metrics of a cell: name -> (unit, description).
 METRICS: dict[str, tuple[str, str]] = {
@@ -120,3 +130,91 @@ def run_cell(index: int, design: Design, options: dict[str, Any], window: tuple[
             rec["stick_slip"] = -1 if ss.present is None else int(ss.present)
     rec["wall_time"] = time.perf_counter() - t0
     return rec
+
+
+#: Keys of every record :func:`run_cell` and :func:`failed_record` return.
+RECORD_KEYS = frozenset({"index", "fingerprint", "failure", "status", "stick_slip", *METRICS})
+#: Metrics that cannot be negative.
+_NON_NEGATIVE = ("mean_error_se", "sigma_x", "sigma_x_se", "stick_slip_noise_floor", "wall_time")
+
+
+def record_checksum(record: dict[str, Any]) -> str:
+    """SHA-256 of the canonical JSON of ``record`` without its ``checksum`` key.
+
+    The record holds the sweep's fingerprint, so the checksum covers the cell's
+    values and the settings they were computed under.
+
+    Raises
+    ------
+    ValueError
+        A value JSON cannot hold exactly (NaN, infinity).
+    """
+    body = {k: v for k, v in record.items() if k != "checksum"}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def verify_record(record: Any, index: int, fingerprint: str, n_paths: int) -> str:
+    """Why a stored record cannot be used, or ``""`` when it can (see the module notes).
+
+    Parameters
+    ----------
+    record : object
+        As parsed from the cell's JSON file.
+    index : int
+        The cell the file belongs to.
+    fingerprint : str
+        Of the sweep's settings.
+    n_paths : int
+        Paths per cell of the sweep.
+
+    Returns
+    -------
+    str
+        One short reason (empty: the record is sound).
+    """
+    if not isinstance(record, dict):
+        return "not a JSON object"
+    if record.get("fingerprint") != fingerprint:
+        return "written by a sweep with other settings"
+    if record.get("index") != index or not _is_int(record.get("index")):
+        return f"holds cell {record.get('index')!r}, not {index}"
+    keys = set(record) - {"checksum"}
+    if keys != RECORD_KEYS:
+        missing, extra = sorted(RECORD_KEYS - keys), sorted(keys - RECORD_KEYS)
+        return "keys differ: " + "; ".join(p for p in (f"missing {', '.join(missing)}" if missing else "",
+                                                       f"unknown {', '.join(extra)}" if extra else "") if p)
+    try:
+        checksum = record_checksum(record)
+    except ValueError:
+        return "holds a NaN or infinite value"
+    if record.get("checksum") != checksum:
+        return "checksum does not match its content (edited or damaged)"
+    for name in METRICS:
+        value = record[name]
+        if value is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            return f"{name} is {value!r}, not a finite number"
+        if name in _NON_NEGATIVE and value < 0:
+            return f"{name} is negative ({value!r})"
+    failure, status, flag = record["failure"], record["status"], record["stick_slip"]
+    if not isinstance(failure, str):
+        return "failure is not text"
+    if not _is_int(flag) or flag not in STICK_SLIP_FLAGS:
+        return f"stick_slip is {flag!r}, not one of {sorted(STICK_SLIP_FLAGS)}"
+    if not isinstance(status, dict) or not all(k in REASONS.values() and _is_int(v) and v >= 0
+                                               for k, v in status.items()):
+        return "status is not a count of paths per known status"
+    if status and sum(status.values()) != n_paths:
+        return f"status counts sum to {sum(status.values())}, not the sweep's {n_paths} paths"
+    if not failure:
+        if status.get(REASONS[0], 0) < MIN_STATIONARY_PATHS:
+            return "no failure recorded but too few paths reached t_end"
+    elif flag != -2 or any(record[name] is not None for name in METRICS if name != "wall_time"):
+        return "a failed cell holds metrics"
+    return ""
