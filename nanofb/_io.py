@@ -16,22 +16,56 @@ the suffix picks the same one.
 :func:`output_path` checks a target before any work is done, so that a bad
 ``-o`` fails in a second with one line rather than after a long run:
 :class:`OutputPathError` says what is wrong (missing folder, a folder in place
-of the file, a parent that is a file, no write permission).
+of the file, a parent that is a file, no write permission, a full disk).
+
+One writer per target
+---------------------
+Every write holds an exclusive lock on ``.NAME.lock`` beside the target
+(``fcntl.flock``; POSIX only, elsewhere there is no lock): :func:`output_lock`
+takes it without waiting -- a command takes it when it checks its ``-o``, before
+any work, and holds it to the end, so that a second process writing the same
+file is told at once (:class:`OutputBusyError`) instead of both finishing and
+the last one winning -- and :func:`atomic_path` takes it for the write itself
+unless this process holds it already (waiting up to :data:`LOCK_WAIT_S`).
+
+Because a temporary file exists only while its writer holds the lock, whoever
+acquires the lock knows that every ``.NAME.XXXXXXXX.part*`` beside the target
+belongs to a writer that died (SIGKILL, power loss) and removes it: the
+temporary files of a killed run are removed by the next run on the same target.
+The lock file is removed on release (and a lock won on a file that was removed
+meanwhile is retried), so no lock file stays behind either.
+
+A full disk (``ENOSPC``, ``EDQUOT``, or a library's own error while the file
+system has no space left, such as netCDF's "HDF error") is an
+:class:`OutputPathError` naming the target and the reason.
 """
 
 from __future__ import annotations
 
+import errno
 import os
+import re
 import secrets
 import stat
 import tempfile
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - Windows: no advisory locks
+    fcntl = None  # type: ignore[assignment]
+
 __all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "atomic_savefig", "output_path",
-           "output_dir", "OutputPathError", "private_key"]
+           "output_dir", "output_lock", "OutputPathError", "OutputBusyError", "private_key", "LOCK_WAIT_S"]
+
+#: Longest wait of :func:`atomic_path` for another process's write of the same target [s].
+LOCK_WAIT_S = 30.0
+#: Below this many free bytes a writer's failure is reported as a full disk.
+_FULL_BYTES = 1 << 20
 
 
 class OutputPathError(OSError):
@@ -44,6 +78,10 @@ class OutputPathError(OSError):
 
     def __str__(self) -> str:
         return f"cannot write {self.path!r}: {self.reason}"
+
+
+class OutputBusyError(OutputPathError):
+    """Another process is writing the same target (it holds the lock beside it)."""
 
 
 def output_path(path: str | os.PathLike[str], *, make_parents: bool = False) -> Path:
@@ -119,8 +157,130 @@ def _probe(folder: Path, target: Path) -> None:
     try:
         tempfile.TemporaryFile(dir=folder).close()
     except OSError as exc:
+        if _no_space(folder, exc):
+            raise OutputPathError(target, _FULL) from None
         where = "folder is" if folder == target else f"folder {str(folder)!r} is"
         raise OutputPathError(target, f"{where} not writable ({exc.strerror or exc})") from None
+
+
+_FULL = "no space left on the device"
+
+
+def _no_space(folder: Path, exc: BaseException | None = None) -> bool:
+    """Whether a failed write in ``folder`` is a full disk (the error says so, or the disk is full)."""
+    if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC)):
+        return True
+    try:
+        st = os.statvfs(folder)
+    except (OSError, AttributeError):
+        return False
+    return st.f_blocks > 0 and st.f_bavail * st.f_frsize < _FULL_BYTES  # /sys, /proc: no blocks at all
+
+
+# ------------------------------------------------------------------ locks
+#: Targets whose lock this process holds: resolved path -> (lock path, file descriptor).
+_HELD: dict[str, tuple[Path, int]] = {}
+
+
+def _lock_path(target: Path) -> Path:
+    return target.parent / f".{target.name}.lock"
+
+
+def _parts_of(target: Path) -> Iterator[Path]:
+    """Temporary files :func:`atomic_path` makes for ``target`` (``.NAME.XXXXXXXX.part[SUFFIX]``)."""
+    pattern = re.compile(rf"\.{re.escape(target.name)}\.[A-Za-z0-9_]{{8}}\.part{re.escape(target.suffix)}")
+    try:
+        names = os.listdir(target.parent)
+    except OSError:
+        return
+    for name in names:
+        if pattern.fullmatch(name):
+            yield target.parent / name
+
+
+def _try_lock(lock: Path) -> int | None:
+    """A descriptor holding ``lock`` exclusively, or ``None`` if another process holds it."""
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o600)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            return None
+        except BaseException:
+            os.close(fd)
+            raise
+        try:
+            same = os.path.samestat(os.fstat(fd), os.stat(lock, follow_symlinks=False))
+        except FileNotFoundError:
+            same = False
+        if same:
+            return fd
+        os.close(fd)  # won a lock file its holder removed on release: take the new one
+
+
+def _acquire(target: Path, *, wait: float) -> bool:
+    """Take the lock of ``target`` (False: this process holds it already). Removes stale temporaries.
+
+    Raises
+    ------
+    OutputBusyError
+        Another process still holds it after ``wait`` seconds.
+    """
+    if fcntl is None:
+        return False
+    key = str(target.resolve())
+    if key in _HELD:
+        return False
+    lock = _lock_path(target)
+    deadline = time.monotonic() + wait
+    try:
+        fd = _try_lock(lock)
+        while fd is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+            fd = _try_lock(lock)
+    except OSError as exc:
+        if _no_space(target.parent, exc):
+            raise OutputPathError(target, _FULL) from None
+        raise OutputPathError(target, f"cannot lock it ({exc.strerror or exc})") from None
+    if fd is None:
+        raise OutputBusyError(target, f"another process is writing it (it holds {lock.name}); "
+                              "wait for it or choose another file")
+    _HELD[key] = (lock, fd)
+    for stale in _parts_of(target):  # we hold the lock: no live writer owns them
+        stale.unlink(missing_ok=True)
+    return True
+
+
+def _release(target: Path) -> None:
+    lock, fd = _HELD.pop(str(target.resolve()))
+    try:
+        lock.unlink(missing_ok=True)  # before unlocking: a waiter then sees a removed file and retries
+    finally:
+        os.close(fd)
+
+
+@contextmanager
+def output_lock(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Hold the write lock of ``path`` for the block, without waiting (see the module notes).
+
+    Entering removes the temporary files that killed writers left beside ``path``.
+    Re-entering for a target this process holds already is a no-op.
+
+    Raises
+    ------
+    OutputBusyError
+        Another process holds it (a second writer of the same file).
+    OutputPathError
+        The path cannot be written (see :func:`output_path`).
+    """
+    target = output_path(path)
+    mine = _acquire(target, wait=0.0)
+    try:
+        yield target
+    finally:
+        if mine:
+            _release(target)
 
 
 @contextmanager
@@ -142,24 +302,40 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         The path cannot be written (see :func:`output_path`).
     """
     target = output_path(path)
+    mine = _acquire(target, wait=LOCK_WAIT_S)
     try:
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=f".part{target.suffix}",
-                                        dir=target.parent)
-    except OSError as exc:
-        raise OutputPathError(target, exc.strerror or str(exc)) from None
-    os.close(fd)
-    tmp = Path(tmp_name)
-    try:
-        tmp.unlink()  # the library creates the file itself (some refuse to overwrite)
-        yield tmp
-        if not tmp.exists():
-            raise OutputPathError(target, "the writer produced no file")
-        _fsync(tmp)
-        _keep_mode(target, tmp)
-        os.replace(tmp, target)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+        try:
+            fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=f".part{target.suffix}",
+                                            dir=target.parent)
+        except OSError as exc:
+            raise OutputPathError(target, _FULL if _no_space(target.parent, exc)
+                                  else exc.strerror or str(exc)) from None
+        os.close(fd)
+        tmp = Path(tmp_name)
+        try:
+            tmp.unlink()  # the library creates the file itself (some refuse to overwrite)
+            yield tmp
+            if not tmp.exists():
+                raise OutputPathError(target, "the writer produced no file")
+            _fsync(tmp)
+            _keep_mode(target, tmp)
+            os.replace(tmp, target)
+        except OutputPathError:
+            tmp.unlink(missing_ok=True)
+            raise
+        except Exception as exc:
+            tmp.unlink(missing_ok=True)
+            if _no_space(target.parent, exc):
+                said = " ".join(str(exc).split())[:80]
+                what = "" if isinstance(exc, OSError) else f" ({type(exc).__name__}: {said})"
+                raise OutputPathError(target, _FULL + what) from None
+            raise
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+    finally:
+        if mine:
+            _release(target)
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:

@@ -16,6 +16,7 @@ Library errors name keyword arguments (:class:`~nanofb._inputs.InputError`);
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import sys
 import traceback
@@ -25,7 +26,7 @@ from pathlib import Path
 
 from .._config import CostError, debug_enabled
 from .._inputs import InputError
-from .._io import OutputPathError, atomic_write_text, output_dir, output_path
+from .._io import OutputPathError, atomic_write_text, output_dir, output_lock, output_path
 from .._params import DesignError
 from .._version import __version__
 
@@ -66,6 +67,10 @@ FLAGS: dict[str, str] = {
 
 class UsageError(Exception):
     """Bad command-line input that is not a design-file problem (exit 2)."""
+
+
+#: Output locks taken by :func:`check_output` inside :func:`main`, released when the command ends.
+_OUTPUT_LOCKS: list[contextlib.ExitStack] = []
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -109,9 +114,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), contextlib.ExitStack() as locks:
             _one_line_warnings(args.command)
-            return int(args.func(args))
+            _OUTPUT_LOCKS.append(locks)
+            try:
+                return int(args.func(args))
+            finally:
+                _OUTPUT_LOCKS.remove(locks)
     except InputError as exc:
         print(f"nanofb {args.command}: error: {flag_of(exc.option)}: {exc.problem}", file=sys.stderr)
         return 2
@@ -159,11 +168,18 @@ def _internal_error(args: argparse.Namespace, exc: BaseException) -> int:
 
 
 def check_output(path: str | None, flag: str) -> None:
-    """Before any work: refuse an output file the option ``flag`` names that cannot be written."""
+    """Before any work: refuse an output file the option ``flag`` names that cannot be written.
+
+    Inside :func:`main` it also takes the file's write lock (:func:`nanofb._io.output_lock`) until
+    the command ends: a second process writing the same file is refused here, and the temporary
+    files of a killed earlier run on it are removed.
+    """
     if path is None:
         return
     try:
         output_path(path)
+        if _OUTPUT_LOCKS:
+            _OUTPUT_LOCKS[-1].enter_context(output_lock(path))
     except OutputPathError as exc:
         raise UsageError(f"{flag}: {exc}") from None
 

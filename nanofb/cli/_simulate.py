@@ -7,6 +7,7 @@ import json
 import math
 
 from .._inputs import resolve_design
+from .._io import OutputPathError
 from .._params import DesignError
 from . import UsageError, check_output
 
@@ -144,6 +145,8 @@ def run(args: argparse.Namespace) -> int:
     if args.output:
         try:
             res.to_netcdf(args.output)
+        except OutputPathError as exc:  # a full disk, a lock: already one line naming the file
+            raise UsageError(f"-o: {exc}") from None
         except OSError as exc:
             raise UsageError(f"-o: cannot write {args.output!r}: {exc.strerror or exc}") from None
     summary = res.summary(tuple(args.window) if args.window else None)

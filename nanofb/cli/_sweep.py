@@ -12,9 +12,9 @@ import os
 import sys
 
 from .._inputs import resolve_design
-from .._io import atomic_savefig
+from .._io import OutputPathError, atomic_savefig
 from .._params import DesignError
-from . import UsageError
+from . import UsageError, check_figure_output, check_output
 from ._simulate import _positive, _seed
 
 __all__ = ["register", "run"]
@@ -100,9 +100,11 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--ylog: there is no --y axis")
     if args.plot and args.metric not in (*METRICS, "stick_slip"):
         raise UsageError(f"--metric: unknown {args.metric!r}; choose one of {', '.join(METRICS)}")
-    out_dir = os.path.dirname(os.path.abspath(args.output))
-    if not os.path.isdir(out_dir):
-        raise UsageError(f"-o: folder {out_dir!r} does not exist")
+    check_output(args.output, "-o")  # a folder, a read-only or missing folder: refused before any cell
+    cells = args.output + ".cells"
+    if os.path.exists(cells) and not os.path.isdir(cells):
+        raise UsageError(f"-o: cannot keep the cells in {cells!r}: it is a file, not a folder")
+    check_figure_output(args.plot, "--plot")
     scheduler = args.scheduler
     if scheduler is not None:
         try:
@@ -130,6 +132,8 @@ def run(args: argparse.Namespace) -> int:
         raise
     try:
         res.to_netcdf(args.output)
+    except OutputPathError as exc:
+        raise UsageError(f"-o: {exc}") from None
     except OSError as exc:
         raise UsageError(f"-o: cannot write {args.output!r}: {exc.strerror or exc}") from None
     summary = {**res.summary(), "output": args.output, "store": args.output + ".cells"}
