@@ -192,3 +192,47 @@ def test_sweep_output_refused_before_any_cell(where, tmp_path, capsys, monkeypat
     assert main([*SWEEP, "-o", out]) == 2
     line = _one_error_line(capsys, "sweep")
     assert line.startswith("nanofb sweep: error: -o:") and want in line and line.count("cannot write") <= 1
+
+
+# ------------------------------------------------------------ in-range inputs that hit the numerics
+def _sim(design, **kw):
+    from nanofb.sim import simulate
+
+    return simulate(design, controller="paper", t_end=0.02, n_paths=3, seed=4, progress=False, **kw)
+
+
+@pytest.mark.parametrize("F_f0", [-800.0, -1e6])
+def test_negative_friction_beyond_floats_is_refused_with_the_reason(F_f0, tmp_path, capsys):
+    from nanofb import PRESETS, DesignError
+    from nanofb.sweep import with_value
+
+    design = with_value(PRESETS["paper-feedback"], "plant.F_f0", F_f0)
+    with pytest.raises(DesignError, match="mean friction F_f0 \\+ F_f1 ln\\(v/v_1\\) negative") as err:
+        _sim(design)
+    assert err.value.key == "plant.F_f0"
+    toml = (ROOT / "examples" / "paper-feedback.toml").read_text()
+    toml = toml.replace('F_f0 = "10 nN"', f'F_f0 = "{F_f0} nN"')
+    (tmp_path / "d.toml").write_text(toml)
+    assert main([*SIM[:1], str(tmp_path / "d.toml"), *SIM[2:]]) == 2
+    assert "plant.F_f0: F_f0/F_f1" in _one_error_line(capsys, "simulate")
+
+
+def test_moderately_negative_F_f0_still_runs():
+    from nanofb import PRESETS
+    from nanofb.sweep import with_value
+
+    res = _sim(with_value(PRESETS["paper-feedback"], "plant.F_f0", -1.0))
+    assert res.n_ok == 3
+
+
+def test_noise_below_the_velocity_rounding_runs_as_the_noise_free_tip():
+    """``sqrt_D_xi = 1e-150 nN s^0.5`` (D_xi = 1e-300): the run equals the D_xi = 0 run (the reference)."""
+    import numpy as np
+
+    from nanofb import PRESETS
+    from nanofb.sweep import with_value
+
+    base = PRESETS["paper-feedback"]
+    tiny, none = _sim(with_value(base, "plant.D_xi", 1e-300)), _sim(with_value(base, "plant.D_xi", 0.0))
+    assert tiny.n_ok == 3
+    np.testing.assert_allclose(tiny.ds["x"].values, none.ds["x"].values, rtol=1e-12, atol=1e-12)

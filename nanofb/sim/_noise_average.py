@@ -255,7 +255,11 @@ def velocity_law(F: float, *, D_xi: float, m: float, F_f0: float, F_f1: float, v
     """
     if not (D_xi > 0 and m > 0 and F_f1 > 0 and v_1 > 0 and n >= 4):
         raise ValueError("velocity_law needs D_xi, m, F_f1, v_1 > 0 and n >= 4")
-    vr = math.exp(math.log(2.0 * v_1) - F_f0 / F_f1)
+    log_vr = math.log(2.0 * v_1) - F_f0 / F_f1
+    if log_vr > 709.0:  # math.exp would raise OverflowError (F_f0 = -800 nN, F_f1 = 1 nN)
+        raise ValueError(f"velocity_law: v_r = 2 v_1 exp(-F_f0/F_f1) overflows (F_f0/F_f1 = "
+                         f"{F_f0 / F_f1:.4g}): the mean friction is negative at every representable velocity")
+    vr = math.exp(log_vr)
     beta = 2.0 * m / D_xi
     mu, var, Dx, corr = velocity_moments(float(F), beta, m, F_f0, F_f1, v_1, vr, int(n))
     return {"mu": mu, "var": var, "mobility": beta * var, "D_x": Dx, "corr": corr,

@@ -166,6 +166,24 @@ def _hot_tau(p) -> float:
     return p.D_xi / (Fc * Fc)
 
 
+#: Largest ``log(2 v_1) - F_f0/F_f1`` for which the smooth law's ``v_r`` is a float (exp(709.78) overflows).
+_MAX_LOG_VR = 700.0
+
+
+def _refuse_negative_friction(p) -> None:
+    """Refuse, with the reason, a plant whose mean friction is negative at every representable velocity.
+
+    ``F_f0 + F_f1 ln(v/v_1) < 0`` for every ``v < v_1 exp(-F_f0/F_f1)``; beyond ``F_f0/F_f1 ~ -700``
+    that velocity (and the smooth law's ``v_r``) is not a float, and the friction would push the tip
+    forward at every speed: nothing to simulate (the issue's ``F_f0 = -800 nN`` overflowed here).
+    """
+    if math.log(2.0 * p.v_1) - p.F_f0 / p.F_f1 > _MAX_LOG_VR:
+        raise DesignError("plant.F_f0", f"F_f0/F_f1 = {p.F_f0 / p.F_f1:.4g} makes the mean friction "
+                          "F_f0 + F_f1 ln(v/v_1) negative below v = v_1 exp(-F_f0/F_f1), beyond every "
+                          "representable velocity: the friction would push the tip forward at every speed; "
+                          f"need log(2 v_1/(nm/s)) - F_f0/F_f1 <= {_MAX_LOG_VR:g}")
+
+
 def choose_step(design: Design, Ts: float, *, t_end: float | None = None, n_paths: int = 1,
                 friction: str = "smooth", model: str = "inertial", scheme: str = "exponential",
                 step: StepControl | None = None, dt: float | None = None, feedback: bool = True,
@@ -203,23 +221,31 @@ def choose_step(design: Design, Ts: float, *, t_end: float | None = None, n_path
         raise DesignError("Ts", f"must be a positive number of seconds, got {Ts!r}")
     step = step or StepControl()
     p, vs = design.true_plant(), design.motion.v_star
+    _refuse_negative_friction(p)
     v_floor = step.v_floor if step.v_floor is not None else vs
     K_max = p.k_c + 2.0 * math.pi * p.F_f2 / p.a
     ts = {"relax": p.m * vs / p.F_f1, "ring": 2.0 * math.pi * math.sqrt(p.m / K_max),
           "ring_spring": 2.0 * math.pi * math.sqrt(p.m / p.k_c), "lattice": p.a / vs, "sample": float(Ts)}
     can_average = (step.average and friction == "smooth" and model == "inertial"
                    and scheme.startswith("exponential"))
+    resolved = True  # the velocity's law resolved in floating point (else no noise averaging)
     if p.D_xi == 0:
         regime = "noise-free"
     else:
         ts["hot"] = _hot_tau(p)
         F_star = operating_force(design)
         law = velocity_law(F_star, D_xi=p.D_xi, m=p.m, F_f0=p.F_f0, F_f1=p.F_f1, v_1=p.v_1)
-        ts["velocity"] = law["tau_v"]
-        ts["position"] = 1.0 / (law["mobility"] * K_max)
+        resolved = all(math.isfinite(law[k]) and law[k] > 0 for k in ("tau_v", "mobility"))
+        if resolved:
+            ts["velocity"] = law["tau_v"]
+            ts["position"] = 1.0 / (law["mobility"] * K_max)
         vr = math.exp(math.log(2.0 * p.v_1) - p.F_f0 / p.F_f1)
         V_star = vr * math.sinh(min(F_star / p.F_f1, 700.0))  # the slaved velocity at F*
-        if friction == "linear" or _slaved_linear_ok(p, V_star, step, v_floor):
+        if not resolved:
+            # the velocity's variance underflows (sqrt_D_xi = 1e-150 nN s^0.5: D_xi/(2 m F_f1/v*) ~ 1e-290):
+            # the noise is below the rounding of the velocity, the motion is the noise-free one
+            regime = "linear"
+        elif friction == "linear" or _slaved_linear_ok(p, V_star, step, v_floor):
             regime = "linear"
         elif can_average and ts["velocity"] <= step.separation * ts["position"]:
             regime = "noise-averaged"
@@ -243,7 +269,7 @@ def choose_step(design: Design, Ts: float, *, t_end: float | None = None, n_path
     if threads is None:
         threads = numba.get_num_threads()
     cost = path_steps * per / max(1, min(int(threads), int(n_paths))) + calls * COST_CALL_S
-    averaging = bool(can_average and regime in ("linear", "noise-averaged"))
+    averaging = bool(can_average and resolved and regime in ("linear", "noise-averaged"))
     return StepChoice(dt=choice_dt, regime=regime, averaging=averaging,
                       resolves=resolves, timescales=tuple(ts.items()), path_steps=path_steps, cost_s=cost,
                       sigma_x_accuracy=accuracy)
