@@ -46,8 +46,11 @@ import errno
 import os
 import re
 import secrets
+import signal
 import stat
+import sys
 import tempfile
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -458,3 +461,33 @@ def _read_key(path: Path, nbytes: int) -> bytes | None:
     if stat.S_ISREG(st.st_mode) and owner_ok and private and len(data) == nbytes:
         return data
     return None
+
+
+# ------------------------------------------------------------ Ctrl-C while loading
+def loading_interrupted(signum: int, frame: Any) -> None:
+    """SIGINT handler of the command line's import phase: one line, exit 130, no traceback.
+
+    Nothing has been written yet while the libraries load, so leaving at once is safe;
+    :func:`nanofb.cli.main` puts back Python's handler before a command does any work.
+    """
+    os.write(2, b"nanofb: interrupted\n")
+    os._exit(130)
+
+
+def _guard_cli_loading() -> None:
+    """Install :func:`loading_interrupted` when this process is the ``nanofb`` command line.
+
+    This module is the first of nanofb that ``import nanofb`` loads (``nanofb/__init__.py``
+    then loads sympy, pint, scipy: seconds), so a Ctrl-C there used to print a raw
+    ``KeyboardInterrupt`` traceback. A library import (``import nanofb`` in a script or a
+    notebook) keeps its handler.
+    """
+    argv = list(getattr(sys, "orig_argv", ()))
+    as_module = "-m" in argv[1:-1] and argv[argv.index("-m", 1) + 1] == "nanofb"
+    as_script = bool(sys.argv) and Path(sys.argv[0]).name == "nanofb"
+    if ((as_module or as_script) and threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
+        signal.signal(signal.SIGINT, loading_interrupted)
+
+
+_guard_cli_loading()

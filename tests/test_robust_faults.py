@@ -236,3 +236,90 @@ def test_noise_below_the_velocity_rounding_runs_as_the_noise_free_tip():
     tiny, none = _sim(with_value(base, "plant.D_xi", 1e-300)), _sim(with_value(base, "plant.D_xi", 0.0))
     assert tiny.n_ok == 3
     np.testing.assert_allclose(tiny.ds["x"].values, none.ds["x"].values, rtol=1e-12, atol=1e-12)
+
+
+# ------------------------------------------------------------ stdout closed, Ctrl-C while loading
+@pytest.mark.parametrize("args", [["check", "preset:paper-feedback"], SIM + ["--paths", "200"]],
+                         ids=["check", "simulate"])
+def test_stdout_piped_into_head_exits_141_without_a_traceback(args):
+    r, w = os.pipe()
+    os.close(r)  # the reader has gone (head read its lines and left)
+    try:
+        proc = subprocess.run([sys.executable, "-m", "nanofb", *args], stdout=w, stderr=subprocess.PIPE,
+                              text=True, env=ENV, cwd=ROOT, timeout=300)
+    finally:
+        os.close(w)
+    assert proc.returncode == 141 and proc.stderr.strip() == "", proc.stderr
+
+
+@pytest.mark.parametrize("delay", [0.8, 1.6, 3.0])
+def test_ctrl_c_while_the_libraries_load_prints_no_traceback(delay):
+    """SIGINT in the import phase (seconds on a loaded machine) or just after: exit 130, one line."""
+    args = ["simulate", "preset:weak-noise", "--t-end", "5", "--paths", "50", "--no-progress"]
+    with subprocess.Popen([sys.executable, "-m", "nanofb", *args], stdout=subprocess.DEVNULL,
+                          stderr=subprocess.PIPE, text=True, env=ENV, cwd=ROOT) as proc:
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    assert err.strip().splitlines()[-1] in ("nanofb: interrupted", "nanofb simulate: interrupted"), err
+
+
+# ------------------------------------------------------------ JUnit with control characters
+@pytest.mark.parametrize("name", ["esc\x1b[31mred", "bell\x07", "nul\x00 and \ufffe"])
+def test_junit_with_control_characters_in_the_design_name_is_well_formed(name, tmp_path, capsys):
+    import xml.etree.ElementTree as ET
+
+    from nanofb.check._junit import xml_text
+
+    toml = (ROOT / "examples" / "paper-feedback.toml").read_text()
+    escaped = "".join(c if c.isprintable() else f"\\u{ord(c):04x}" for c in name)  # TOML's escapes
+    toml = toml.replace('name = "paper-feedback"', f'name = "{escaped}"')
+    (tmp_path / "d.toml").write_text(toml)
+    junit = tmp_path / "j.xml"
+    assert main(["check", str(tmp_path / "d.toml"), "--junit", str(junit)]) in (0, 1)
+    root = ET.parse(junit).getroot()  # well-formed: parses
+    shown = root.get("name")
+    assert shown == f"nanofb check {xml_text(name)}" and ("\\x" in shown or "\\u" in shown), shown
+    assert xml_text("tab\tnew\nline é 𝜋") == "tab\tnew\nline é 𝜋"
+
+
+# ------------------------------------------------------------ Dask specs
+@pytest.mark.parametrize("spec,problem", [
+    ("garbage://foo", "unknown address scheme 'garbage'"),
+    ("http://127.0.0.1:8787", "is a web address"),
+    ("inproc://x", "inproc:// scheduler lives inside one Python process"),
+    ("tcp://", "names no host"),
+    (f"local:{(os.cpu_count() or 1) + 1}", "cores; write local:"),
+    ("local:999", "starts 999 worker processes"),
+])
+@pytest.mark.parametrize("command", ["simulate", "sweep"])
+def test_bad_scheduler_specs_are_input_errors(spec, problem, command, tmp_path, capsys):
+    args = SIM if command == "simulate" else [*SWEEP, "-o", str(tmp_path / "s.nc")]
+    assert main([*args, "--scheduler", spec]) == 2
+    line = _one_error_line(capsys, command)
+    assert line.startswith(f"nanofb {command}: error: --scheduler:") and problem in line, line
+
+
+def test_oversubscribing_needs_the_explicit_suffix():
+    from nanofb.sim._dask import parse_scheduler
+
+    n = (os.cpu_count() or 1) + 1
+    assert parse_scheduler(f"local:{n}:oversubscribe") == ("local", n)
+    assert parse_scheduler(f"local:{n - 1}") == ("local", n - 1)
+    assert parse_scheduler("tcp://127.0.0.1:8786") == ("address", "tcp://127.0.0.1:8786")
+
+
+def test_a_scheduler_without_workers_fails_after_the_stated_timeout(tmp_path, capsys, monkeypatch):
+    import distributed
+
+    from nanofb.sim import _dask
+
+    monkeypatch.setattr(_dask, "WORKERS_TIMEOUT_S", 1.5)
+    with distributed.LocalCluster(n_workers=0, processes=True, dashboard_address=":0",
+                                  silence_logs=50) as cluster:
+        t0 = time.monotonic()
+        assert main([*SIM, "--scheduler", cluster.scheduler_address]) == 2
+        took = time.monotonic() - t0
+    line = _one_error_line(capsys, "simulate")
+    assert "has no workers: none joined within 1.5 s" in line and took < 60

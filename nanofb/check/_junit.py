@@ -1,14 +1,28 @@
-"""JUnit XML for CI systems: one ``<testcase>`` per condition."""
+"""JUnit XML for CI systems: one ``<testcase>`` per condition.
+
+Every text that goes into the document (the design name in the suite name and classname, the
+messages and descriptions) passes :func:`xml_text`: characters XML 1.0 does not allow (ESC,
+BEL and the other C0 controls except tab and newlines, lone surrogates, U+FFFE/U+FFFF) are
+written as visible ``\\xNN`` / ``\\uNNNN`` escapes, so the document stays well-formed.
+"""
 
 from __future__ import annotations
 
+import re
 import xml.etree.ElementTree as ET
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from ._result import CheckResult
 
-__all__ = ["junit_xml"]
+__all__ = ["junit_xml", "xml_text"]
+
+_NOT_XML = re.compile("[^\t\n\r\x20-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
+
+
+def xml_text(text: str) -> str:
+    """``text`` with every character XML 1.0 does not allow written as a visible escape."""
+    return _NOT_XML.sub(lambda m: repr(m.group())[1:-1], text)
 
 
 def junit_xml(result: CheckResult, *, command: str = "check") -> str:
@@ -30,23 +44,23 @@ def junit_xml(result: CheckResult, *, command: str = "check") -> str:
     failures = len(result.failed)
     suite = ET.Element(
         "testsuite",
-        name=f"nanofb {command} {result.design}",
+        name=xml_text(f"nanofb {command} {result.design}"),
         tests=str(len(result.conditions)),
         failures=str(failures),
         errors="0",
         skipped="0",
     )
-    classname = f"nanofb.{command}.{result.design.replace('.', '_')}"
+    classname = xml_text(f"nanofb.{command}.{result.design.replace('.', '_')}")
     for c in result.conditions:
         case = ET.SubElement(suite, "testcase", classname=classname, name=c.name)
         lhs, rhs, unit = c.shown
         text = (f"{c.name}: lhs {lhs:.6g} {c.relation} rhs {rhs:.6g} [{unit}], ratio {c.ratio:.6g} "
                 f"(margin {result.margin:g}); source: {c.citation}")
         if not c.passed:
-            fail = ET.SubElement(case, "failure", message=text, type="ConditionFailed")
-            fail.text = c.description
+            fail = ET.SubElement(case, "failure", message=xml_text(text), type="ConditionFailed")
+            fail.text = xml_text(c.description)
         else:
             out = ET.SubElement(case, "system-out")
-            out.text = text
+            out.text = xml_text(text)
     ET.indent(suite)
     return ET.tostring(suite, encoding="unicode", xml_declaration=True) + "\n"

@@ -18,6 +18,8 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
+import os
+import signal
 import sys
 import traceback
 import warnings
@@ -26,7 +28,14 @@ from pathlib import Path
 
 from .._config import CostError, debug_enabled
 from .._inputs import InputError
-from .._io import OutputPathError, atomic_write_text, output_dir, output_lock, output_path
+from .._io import (
+    OutputPathError,
+    atomic_write_text,
+    loading_interrupted,
+    output_dir,
+    output_lock,
+    output_path,
+)
 from .._params import DesignError
 from .._version import __version__
 
@@ -40,6 +49,7 @@ EXIT_CODES: dict[int, str] = {
     2: "unusable input: one line naming the file, key or option and the problem",
     3: "internal error (a bug in nanofb): one line; --debug or NANOFB_DEBUG=1 prints the traceback",
     130: "interrupted (Ctrl-C)",
+    141: "stdout closed by its reader (piped into head): the rest of the output is dropped, no message",
 }
 
 #: Subcommand modules, in help order. A missing module is skipped.
@@ -113,14 +123,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    if signal.getsignal(signal.SIGINT) is loading_interrupted:  # loaded: Ctrl-C raises KeyboardInterrupt
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         with warnings.catch_warnings(), contextlib.ExitStack() as locks:
             _one_line_warnings(args.command)
             _OUTPUT_LOCKS.append(locks)
             try:
-                return int(args.func(args))
+                code = int(args.func(args))
+                sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+                return code
             finally:
                 _OUTPUT_LOCKS.remove(locks)
+    except BrokenPipeError:
+        _drop_stdout()
+        return 141
     except InputError as exc:
         print(f"nanofb {args.command}: error: {flag_of(exc.option)}: {exc.problem}", file=sys.stderr)
         return 2
@@ -138,6 +155,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except Exception as exc:  # a bug, not bad input: one line, the traceback on request
         return _internal_error(args, exc)
+
+
+def _drop_stdout() -> None:
+    """After the reader of stdout went away: send what is left to ``/dev/null`` (no error at exit)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # stdout is not a file (captured): nothing to redirect
+        pass
 
 
 def _one_line_warnings(command: str) -> None:

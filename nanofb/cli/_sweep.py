@@ -59,8 +59,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", required=True,
                    help="netCDF file to write (cells stored in OUTPUT.cells/)")
     p.add_argument("--scheduler", default=None, metavar="SPEC",
-                   help="run cells as Dask tasks: local (one worker process per core), local:N, or the "
-                   "address of a running scheduler, tcp://HOST:PORT (default: in this process)")
+                   help="run cells as Dask tasks: local (one worker process per core), local:N (N up to the "
+                   "cores; local:N:oversubscribe for more), or the address of a running scheduler, "
+                   "tcp://HOST:PORT (default: in this process)")
     p.add_argument("--plot", default=None, metavar="FILE",
                    help="also write the map of --metric (png, pdf, svg)")
     p.add_argument("--metric", default="sigma_x", help="metric of --plot (default sigma_x)")

@@ -40,11 +40,16 @@ from .._params import DesignError
 from ._ensemble import simulate
 from ._result import SimResult
 
-__all__ = ["CONNECT_TIMEOUT_S", "RETRIES", "parse_scheduler", "connect", "simulate_distributed",
-           "worker_threads", "one_thread"]
+__all__ = ["CONNECT_TIMEOUT_S", "WORKERS_TIMEOUT_S", "RETRIES", "SCHEMES", "parse_scheduler", "connect",
+           "simulate_distributed", "worker_threads", "one_thread"]
 
 #: Seconds to wait for a scheduler at an address before giving up.
 CONNECT_TIMEOUT_S = 5.0
+#: Seconds to wait for the first worker of a scheduler that has none before giving up.
+WORKERS_TIMEOUT_S = 30.0
+#: Address schemes of a scheduler another process can reach (``inproc://`` lives inside one process).
+SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
+_OVERSUBSCRIBE = ":oversubscribe"
 #: Reruns of a task that raised (a worker that dies is rerun by the scheduler anyway, up to
 #: ``distributed.scheduler.allowed-failures`` times).
 RETRIES = 2
@@ -52,10 +57,19 @@ RETRIES = 2
 _SPEC_HELP = "local, local:N, a scheduler address such as tcp://HOST:8786, or a distributed.Client"
 
 
+def _cores() -> int:
+    return os.cpu_count() or 1
+
+
 def parse_scheduler(scheduler: Any) -> tuple[str, Any]:
     """Check a scheduler spec without connecting.
 
     Returns ``("client", client)``, ``("local", n_workers or None)`` or ``("address", text)``.
+
+    ``local:N`` with N above this machine's cores is refused (``local:999`` once started 96
+    processes, 2.5 GB, in a minute) unless written ``local:N:oversubscribe``. An address needs a
+    scheme of :data:`SCHEMES` and a host: ``http://`` (a dashboard), ``inproc://`` (one process
+    only) and unknown schemes are refused.
 
     Raises
     ------
@@ -70,11 +84,29 @@ def parse_scheduler(scheduler: Any) -> tuple[str, Any]:
     if text == "local":
         return "local", None
     if text.startswith("local:"):
-        n = text[6:]
-        if not n.isdigit() or int(n) < 1:
+        over = text.endswith(_OVERSUBSCRIBE)
+        n = text[6:len(text) - len(_OVERSUBSCRIBE)] if over else text[6:]
+        if not n.isdigit() or int(n) < 1 or len(n) > 6:
             raise DesignError("scheduler", f"local:N needs a positive integer N, got {scheduler!r}")
+        if int(n) > _cores() and not over:
+            raise DesignError("scheduler", f"local:{int(n)} starts {int(n)} worker processes on a machine "
+                              f"with {_cores()} cores; write local:{int(n)}{_OVERSUBSCRIBE} to start "
+                              "them anyway")
         return "local", int(n)
-    if "://" in text and text.split("://", 1)[1]:
+    if "://" in text:
+        scheme, rest = text.split("://", 1)
+        if scheme.lower() in ("http", "https"):
+            raise DesignError("scheduler", f"{scheduler!r} is a web address (the dashboard?); a scheduler "
+                              "listens at tcp://HOST:PORT (default port 8786)")
+        if scheme == "inproc":
+            raise DesignError("scheduler", f"{scheduler!r}: an inproc:// scheduler lives inside one Python "
+                              "process; pass its distributed.Client, or use tcp://HOST:PORT")
+        if scheme not in SCHEMES:
+            raise DesignError("scheduler", f"unknown address scheme {scheme!r} in {scheduler!r}; known: "
+                              f"{', '.join(s + '://' for s in SCHEMES)}")
+        host = rest.rsplit(":", 1)[0] if ":" in rest else rest
+        if not host or any(c.isspace() or c in "/?#@" for c in rest):
+            raise DesignError("scheduler", f"{scheduler!r} names no host (expected {scheme}://HOST:PORT)")
         return "address", text
     raise DesignError("scheduler", f"expected {_SPEC_HELP}; got {scheduler!r}")
 
@@ -143,9 +175,14 @@ def connect(scheduler: Any, *, echo: Callable[[str], None] | None = _stderr) -> 
         return
     try:
         client = distributed.Client(arg, timeout=CONNECT_TIMEOUT_S)
-    except (OSError, TimeoutError) as exc:
-        raise DesignError("scheduler", f"cannot connect to {arg} ({exc})") from None
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise DesignError("scheduler", f"cannot connect to {arg} ({' '.join(str(exc).split())})") from None
     try:
+        try:
+            client.wait_for_workers(1, timeout=WORKERS_TIMEOUT_S)
+        except (TimeoutError, OSError) as exc:  # distributed raises TimeoutError (asyncio's on 3.11)
+            raise DesignError("scheduler", f"the scheduler at {arg} has no workers: none joined within "
+                              f"{WORKERS_TIMEOUT_S:g} s (start one: dask worker {arg})") from exc
         yield client
     finally:
         client.close()
