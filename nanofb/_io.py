@@ -37,7 +37,9 @@ meanwhile is retried), so no lock file stays behind either.
 
 A full disk (``ENOSPC``, ``EDQUOT``, or a library's own error while the file
 system has no space left, such as netCDF's "HDF error") is an
-:class:`OutputPathError` naming the target and the reason.
+:class:`OutputPathError` naming the target and the reason; so is any other
+``OSError`` of the write (``EIO``, ``EROFS``): the command line reports it in one
+line with exit 2.
 """
 
 from __future__ import annotations
@@ -332,6 +334,8 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
                 said = " ".join(str(exc).split())[:80]
                 what = "" if isinstance(exc, OSError) else f" ({type(exc).__name__}: {said})"
                 raise OutputPathError(target, _FULL + what) from None
+            if isinstance(exc, OSError):  # the device failed the write (EIO, EROFS, ...): name the file
+                raise OutputPathError(target, exc.strerror or str(exc)) from None
             raise
         except BaseException:
             tmp.unlink(missing_ok=True)
