@@ -294,7 +294,13 @@ def test_junit_with_control_characters_in_the_design_name_is_well_formed(name, t
     ("local:999", "starts 999 worker processes"),
 ])
 @pytest.mark.parametrize("command", ["simulate", "sweep"])
-def test_bad_scheduler_specs_are_input_errors(spec, problem, command, tmp_path, capsys):
+def test_bad_scheduler_specs_are_input_errors(spec, problem, command, tmp_path, capsys, monkeypatch):
+    import distributed
+
+    def no_cluster(*a, **k):  # on code that accepts a spec (main accepted local:999) start nothing
+        raise AssertionError(f"a LocalCluster was started for {spec!r}")
+
+    monkeypatch.setattr(distributed, "LocalCluster", no_cluster)
     args = SIM if command == "simulate" else [*SWEEP, "-o", str(tmp_path / "s.nc")]
     assert main([*args, "--scheduler", spec]) == 2
     line = _one_error_line(capsys, command)
