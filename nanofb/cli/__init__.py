@@ -16,15 +16,26 @@ Library errors name keyword arguments (:class:`~nanofb._inputs.InputError`);
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
+import signal
 import sys
 import traceback
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
 from .._config import CostError, debug_enabled
 from .._inputs import InputError
-from .._io import OutputPathError, atomic_write_text, output_dir, output_path
+from .._io import (
+    OutputPathError,
+    atomic_write_text,
+    loading_interrupted,
+    output_dir,
+    output_lock,
+    output_path,
+)
 from .._params import DesignError
 from .._version import __version__
 
@@ -38,6 +49,7 @@ EXIT_CODES: dict[int, str] = {
     2: "unusable input: one line naming the file, key or option and the problem",
     3: "internal error (a bug in nanofb): one line; --debug or NANOFB_DEBUG=1 prints the traceback",
     130: "interrupted (Ctrl-C)",
+    141: "stdout closed by its reader (piped into head): the rest of the output is dropped, no message",
 }
 
 #: Subcommand modules, in help order. A missing module is skipped.
@@ -65,6 +77,10 @@ FLAGS: dict[str, str] = {
 
 class UsageError(Exception):
     """Bad command-line input that is not a design-file problem (exit 2)."""
+
+
+#: Output locks taken by :func:`check_output` inside :func:`main`, released when the command ends.
+_OUTPUT_LOCKS: list[contextlib.ExitStack] = []
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -107,8 +123,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    if signal.getsignal(signal.SIGINT) is loading_interrupted:  # loaded: Ctrl-C raises KeyboardInterrupt
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        return int(args.func(args))
+        with warnings.catch_warnings(), contextlib.ExitStack() as locks:
+            _one_line_warnings(args.command)
+            _OUTPUT_LOCKS.append(locks)
+            try:
+                code = int(args.func(args))
+                sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+                return code
+            finally:
+                _OUTPUT_LOCKS.remove(locks)
+    except BrokenPipeError:
+        _drop_stdout()
+        return 141
     except InputError as exc:
         print(f"nanofb {args.command}: error: {flag_of(exc.option)}: {exc.problem}", file=sys.stderr)
         return 2
@@ -128,6 +157,30 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _internal_error(args, exc)
 
 
+def _drop_stdout() -> None:
+    """After the reader of stdout went away: send what is left to ``/dev/null`` (no error at exit)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # stdout is not a file (captured): nothing to redirect
+        pass
+
+
+def _one_line_warnings(command: str) -> None:
+    """Inside :func:`main`: nanofb's own warnings (a recomputed sweep cell, ...) as one stderr line each."""
+    warnings.filterwarnings("default", category=UserWarning, module=r"nanofb\.")
+
+    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+             file: object = None, line: str | None = None) -> None:
+        if issubclass(category, UserWarning) and Path(filename).parent.as_posix().find("/nanofb") >= 0:
+            print(f"nanofb {command}: warning: {' '.join(str(message).split())}", file=sys.stderr)
+        else:
+            sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+    warnings.showwarning = show
+
+
 def _internal_error(args: argparse.Namespace, exc: BaseException) -> int:
     if getattr(args, "debug", False) or debug_enabled():
         traceback.print_exc()
@@ -142,11 +195,18 @@ def _internal_error(args: argparse.Namespace, exc: BaseException) -> int:
 
 
 def check_output(path: str | None, flag: str) -> None:
-    """Before any work: refuse an output file the option ``flag`` names that cannot be written."""
+    """Before any work: refuse an output file the option ``flag`` names that cannot be written.
+
+    Inside :func:`main` it also takes the file's write lock (:func:`nanofb._io.output_lock`) until
+    the command ends: a second process writing the same file is refused here, and the temporary
+    files of a killed earlier run on it are removed.
+    """
     if path is None:
         return
     try:
         output_path(path)
+        if _OUTPUT_LOCKS:
+            _OUTPUT_LOCKS[-1].enter_context(output_lock(path))
     except OutputPathError as exc:
         raise UsageError(f"{flag}: {exc}") from None
 
