@@ -57,15 +57,16 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 try:
     import fcntl
 except ImportError:  # pragma: no cover - Windows: no advisory locks
     fcntl = None  # type: ignore[assignment]
 
-__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "atomic_savefig", "output_path",
-           "output_dir", "output_lock", "OutputPathError", "OutputBusyError", "private_key", "LOCK_WAIT_S"]
+__all__ = ["atomic_path", "atomic_text_stream", "atomic_write_bytes", "atomic_write_text", "atomic_savefig",
+           "output_path", "output_dir", "output_lock", "OutputPathError", "OutputBusyError", "private_key",
+           "LOCK_WAIT_S"]
 
 #: Longest wait of :func:`atomic_path` for another process's write of the same target [s].
 LOCK_WAIT_S = 30.0
@@ -343,6 +344,16 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     finally:
         if mine:
             _release(target)
+
+
+@contextmanager
+def atomic_text_stream(path: str | os.PathLike[str], *, encoding: str = "utf-8") -> Iterator[TextIO]:
+    """A text stream to a temporary file beside ``path``, renamed onto ``path`` on success.
+
+    For text written piece by piece (the report's sections), never held whole in memory.
+    """
+    with atomic_path(path) as tmp, open(tmp, "x", encoding=encoding, newline="") as fh:
+        yield fh
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:

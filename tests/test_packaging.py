@@ -51,11 +51,12 @@ def test_example_files_are_the_presets(name):
 
 def test_file_units_convert_exactly():
     # the example writer relies on pint converting each file unit to the internal one exactly
+    from nanofb import _schema
     from nanofb._design_file import parse_quantity
-    from nanofb._params import UNITS
 
     for key, unit in FILE_UNITS.items():
-        internal = UNITS.get(key, "nN*s**0.5")
+        found = _schema.alias(key)  # an alias (sqrt_D_xi, temperature, ...) has its own internal unit
+        internal = found[1].unit if found is not None else _schema.key(key).unit
         for value in (1.0, 0.1, 5e-11, 3.7, 1e13, 2e-11):
             assert parse_quantity(f"{value!r} {unit}", internal, key) == value, (key, value)
 

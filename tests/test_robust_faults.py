@@ -308,7 +308,7 @@ def test_bad_scheduler_specs_are_input_errors(spec, problem, command, tmp_path, 
 
 
 def test_oversubscribing_needs_the_explicit_suffix():
-    from nanofb.sim._dask import parse_scheduler
+    from nanofb.sim.dask_backend import parse_scheduler
 
     n = (os.cpu_count() or 1) + 1
     assert parse_scheduler(f"local:{n}:oversubscribe") == ("local", n)
@@ -319,7 +319,7 @@ def test_oversubscribing_needs_the_explicit_suffix():
 def test_a_scheduler_without_workers_fails_after_the_stated_timeout(tmp_path, capsys, monkeypatch):
     import distributed
 
-    from nanofb.sim import _dask
+    from nanofb.sim import dask_backend as _dask
 
     monkeypatch.setattr(_dask, "WORKERS_TIMEOUT_S", 1.5)
     with distributed.LocalCluster(n_workers=0, processes=True, dashboard_address=":0",

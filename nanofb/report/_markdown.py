@@ -8,7 +8,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from pathlib import Path
 
-from .._io import atomic_path
+from .._io import atomic_text_stream
 from ..check import PAPER_NUMBERS, CheckResult
 
 __all__ = ["write_report", "md_table", "check_md", "conclusion_lines", "number_of"]
@@ -63,7 +63,7 @@ def write_report(path: Path, sections: Iterable[str]) -> Path:
     """Write the Markdown of ``sections`` (in order) to ``path``, a blank line between two sections.
 
     The sections are streamed to a temporary file beside ``path`` that replaces it once every one
-    is written (:func:`nanofb._io.atomic_path`), so the report's whole text is never held at once
+    is written (:func:`nanofb._io.atomic_text_stream`), so the report's whole text is never held at once
     and a section that fails leaves an older report in place.
 
     Returns
@@ -71,7 +71,7 @@ def write_report(path: Path, sections: Iterable[str]) -> Path:
     Path
         ``path``.
     """
-    with atomic_path(path) as tmp, open(tmp, "x", encoding="utf-8", newline="") as fh:
+    with atomic_text_stream(path) as fh:
         for i, text in enumerate(sections):
             fh.write(text if i == 0 else "\n\n" + text)
     return path
