@@ -73,9 +73,8 @@ def test_sim_and_analysis_show_bars_by_the_same_rule(clean_env, capsys, value, s
 def test_no_cache_flag_is_parsed_one_way(clean_env, value, on):
     clean_env.setenv("NANOFB_NO_CACHE", value)
     assert cache_enabled() is on
-    # the symbolic cache and pint's definitions cache read the same function
+    # the symbolic cache reads the same function (pint's registry keeps no cache: issue 22)
     assert nanofb.symbolic._cache.cache_enabled is cache_enabled
-    assert nanofb._quantity.cache_enabled is cache_enabled
 
 
 def test_threads_setting(clean_env):

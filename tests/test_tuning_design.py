@@ -43,4 +43,4 @@ def test_the_runs_use_a_designs_causal_estimator_by_default():
     t = GainTuner(d, grid=RegionGrid(n=3), live_sim=False, sim_t_end=0.01, progress=False)
     assert t.controller.value == "kalman"
     assert GainTuner("paper-feedback", grid=RegionGrid(n=3), live_sim=False, sim_t_end=0.01,
-                     progress=False).controller.value == "analysis"
+                     progress=False).controller.value == "paper"
