@@ -544,8 +544,9 @@ def _stop_note(res: Any, design: Design, index: int, n_runs: int) -> str:
     first = float(np.nanmin(t)) if np.isfinite(t).any() else math.nan
     which = "the nominal plant" if index == 0 else f"run {index + 1} of {n_runs}"
     left = n_runs - index - 1
+    rest = f"; {left} further run{'s' if left != 1 else ''} not made" if left else ""
     return (f"stopped early: every path of {design.name!r} ({which}) failed ({res.status_counts()}; the "
-            f"first at t = {first:.3g} s); {left} further run{'s' if left != 1 else ''} not made")
+            f"first at t = {first:.3g} s){rest}")
 
 
 def _run_note(name: str, err: float, off: float, ps: PathSlips) -> str:
