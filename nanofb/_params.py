@@ -577,19 +577,26 @@ class Design:
         return self.motion.v_star if self.initial.v0 is None else self.initial.v0
 
     def true_plant(self) -> Plant:
-        """The plant the simulator integrates: nominal + signed uncertainty."""
+        """The plant the simulator integrates: nominal + signed uncertainty.
+
+        With a ``temperature`` the thermal noise follows the true friction (fluctuation-dissipation at
+        the true ``F_f1``: ``D_xi = 2 k_B T (F_f1 + DF_f1)/v*``); a plain ``D_xi`` is kept as given.
+        """
         u = self.uncertainty
         if u is None:
             return self.plant
         p = self.plant
+        F_f1 = p.F_f1 + u.DF_f1
+        D_xi = p.D_xi if p.temperature is None else 2.0 * _schema.K_B * p.temperature * F_f1 / self.motion.v_star
         return replace(
             p,
             k_c=p.k_c + u.Dk_c,
             F_f0=p.F_f0 + u.DF_f0,
-            F_f1=p.F_f1 + u.DF_f1,
+            F_f1=F_f1,
             F_f2=p.F_f2 + u.DF_f2,
             v_1=p.v_1 + u.Dv_1,
             a=p.a + u.Da,
+            D_xi=D_xi,
         )
 
     def values(self) -> dict[str, float]:

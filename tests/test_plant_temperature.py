@@ -74,3 +74,18 @@ def test_check_says_what_the_temperature_gave(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "temperature = 300 K gives D_xi = 2 k_B T F_f1/v* = 0.002761 nN**2*s" in out
     assert "equivalent temperature" in out
+
+
+def test_the_thermal_noise_follows_the_true_friction_at_each_corner():
+    from nanofb._params import Uncertainty
+    from nanofb.validate import box_corners
+
+    d = loads_design(_toml('temperature = "300 K"\nfriction = "linear"'))
+    d = replace(d, uncertainty=Uncertainty(DF_f1=0.1, Dk_c=0.05))
+    for c in box_corners(d):
+        F_f1 = (PAPER.plant.F_f1 + c.uncertainty.DF_f1) * 1e-9  # N
+        D_si = 2 * K_B_SI * 300.0 * F_f1 / (PAPER.motion.v_star * 1e-9)
+        assert c.true_plant().D_xi * 1e-18 == pytest.approx(D_si, rel=1e-12)
+    # a D_xi given as a number is what every corner simulates
+    plain = replace(PAPER, uncertainty=Uncertainty(DF_f1=0.1))
+    assert {c.true_plant().D_xi for c in box_corners(plain)} == {PAPER.plant.D_xi}

@@ -56,6 +56,15 @@ def test_box_corners_are_signed_vertices():
         for k in nonzero:
             assert abs(getattr(c.uncertainty, k)) == pytest.approx(abs(getattr(d.uncertainty, k)))
     assert len(box_corners(d, max_corners=8)) == 8
+    # the subset varies every offset at both signs, and every pair in all four combinations
+    eight = np.array([[np.sign(getattr(c.uncertainty, k)) for k in nonzero] for c in box_corners(d, max_corners=8)])
+    assert len({tuple(r) for r in eight}) == 8
+    assert (eight.sum(axis=0) == 0).all()
+    for i in range(len(nonzero)):
+        for j in range(i + 1, len(nonzero)):
+            assert len({(a, b) for a, b in eight[:, [i, j]]}) == 4
+    assert (eight[0] == 1).all()
+    assert (np.array([[np.sign(getattr(c.uncertainty, k)) for k in nonzero] for c in box_corners(d, max_corners=9)])[8] == -1).all()
     assert box_corners(d.nominal()) == []
 
 

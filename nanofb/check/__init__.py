@@ -9,6 +9,7 @@ See ``docs/conditions.md`` for the derivation of each condition.
 from ..html import check_table_html as check_table_html  # rendered in nanofb.html; kept here for callers
 from ..html import result_html as result_html
 from ._check import DEFAULT_DURATION as DEFAULT_DURATION
+from ._check import FEEDFORWARD_CONDITIONS as FEEDFORWARD_CONDITIONS
 from ._check import WINDOW_CONDITIONS as WINDOW_CONDITIONS
 from ._check import assert_design_ok as assert_design_ok
 from ._check import check_design as check_design

@@ -29,13 +29,25 @@ WINDOW_CONDITIONS = frozenset({"filtering", "estimator_loop_well_posed", "filter
 DEFAULT_DURATION = 20.0
 
 
+#: Conditions derived for the paper's law with its lattice feed-forward ``F_f2 sin(2 pi xhat/a)``
+#: (the exact robust error system and the lattice-phase drift of the feed-forward over the travel);
+#: a design with ``feedforward = false`` has no lattice model to drift and an uncancelled lattice,
+#: which ``calibration_lattice`` (Prandtl-Tomlinson on the stiffest true lattice) and the sampled
+#: loop judge instead (docs/conditions.md).
+FEEDFORWARD_CONDITIONS = ("uncertainty_delta_x_exact", "kI_robust_exact", "lattice_mismatch_travel")
+
+
 def default_travel(design: Design) -> float:
-    """Default travel [nm]: ``v_star * DEFAULT_DURATION``."""
+    """Default travel [nm]: the spec's ``scan_length`` (default ``20 a``) when the design has a
+    ``[spec]``, else ``v_star * DEFAULT_DURATION`` (the paper's runs)."""
+    if design.spec is not None:
+        return design.spec.scan_length_limit(design)
     return design.motion.v_star * DEFAULT_DURATION
 
 
 def check_design(
-    design: Design, *, margin: float = 10.0, travel: float | None = None, sampled: bool = True
+    design: Design, *, margin: float = 10.0, travel: float | None = None, sampled: bool = True,
+    only: tuple[str, ...] | None = None,
 ) -> CheckResult:
     """Evaluate every condition of ``design``: the continuous ones and the sampled loop's.
 
@@ -59,6 +71,9 @@ def check_design(
         ``settled_loop_map_stable`` for a hot tip; default True). ``False`` leaves out their
         eigenproblems: only for a fast screen whose result is checked again in full (the gain
         design's grid); it is not the gate.
+    only : tuple of str, optional
+        Evaluate only these of the applicable continuous conditions (no sampled ones): a cheap
+        pre-screen (the design search's), not the gate.
 
     Returns
     -------
@@ -87,8 +102,12 @@ def check_design(
     names = condition_names(uncertain=design.uncertainty is not None)
     if design.controller.estimator != "paper":
         names = tuple(n for n in names if n not in WINDOW_CONDITIONS)
+    if not design.controller.feedforward:  # the paper's law with its lattice feed-forward: not this loop
+        names = tuple(n for n in names if n not in FEEDFORWARD_CONDITIONS)
     if design.plant.friction == "linear":  # friction linear at every velocity: no ln v to linearize
         names = tuple(n for n in names if n != "weak_noise_velocity")
+    if only is not None:
+        names, sampled = tuple(n for n in names if n in only), False
     conditions = tuple(
         evaluate_condition(n, values, margin=margin, travel=float(travel)) for n in names
     )

@@ -27,10 +27,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from typing import Any
 
 from .._params import Design, Spec, Uncertainty
 from .._schema import FILE_UNITS
+from ..check import check_design, condition_names
 from ..symbolic import calibration_limits
 from ..validate import box_corners
 from ._screen import (
@@ -45,7 +47,8 @@ from ._screen import (
     slip_index,
 )
 
-__all__ = ["Limit", "LimitReport", "spec_limits", "screen", "calibration_limit", "SCAN_SITES"]
+__all__ = ["Limit", "LimitReport", "spec_limits", "screen", "calibration_limit", "gate_failures", "corner_score",
+           "SCAN_SITES"]
 
 #: Coarse grid of the limit analysis (the design search refines around its best).
 _COARSE_TS = (1.0, 10.0, 100.0)
@@ -164,18 +167,51 @@ def _scaled(design: Design, s: float) -> Design:
     return replace(design, uncertainty=Uncertainty(**{k: s * getattr(u, k) for k in u.__dataclass_fields__}))
 
 
-def _corner_score(design: Design, cand: Candidate, spec: Spec) -> float:
+def corner_score(design: Design, cand: Candidate, spec: Spec) -> float:
+    """Worst predicted score of ``cand`` over the corners of the box (the ones validation simulates)."""
     return max((predict(d, cand).score(spec, d) for d in box_corners(design, max_corners=8)), default=0.0)
+
+
+_corner_score = corner_score
+
+
+def gate_failures(design: Design, spec: Spec, cand: Candidate) -> tuple[str, ...]:
+    """The continuous rows of ``nanofb check`` that ``cand`` fails on ``design`` (with its box).
+
+    A design the search writes must pass the tool's own check; over an uncertainty box these rows
+    hold the closed-form calibration limits of the candidate's loop structure (``calibration_k_c``:
+    the static, stiffness and estimator-loop limits on ``|Dk_c|/k_c``; ``calibration_offset``;
+    ``calibration_lattice``: the feed-forward's lattice phase over the scan, or Prandtl-Tomlinson on
+    the stiffest true lattice without it) and the paper's robust bounds. The sampled rows are the
+    screen's own (``rho < 1``).
+    """
+    return _gate_failures(design, spec, cand)
+
+
+#: The costly rows (a worst case over the travel's lattice phases), evaluated once the others pass.
+_COSTLY_ROWS = ("uncertainty_delta_x_exact", "kI_robust_exact")
+
+
+@lru_cache(maxsize=4096)
+def _gate_failures(design: Design, spec: Spec, cand: Candidate) -> tuple[str, ...]:
+    d = replace(cand.apply(design), spec=spec)
+    cheap = tuple(n for n in condition_names(uncertain=d.uncertainty is not None) if n not in _COSTLY_ROWS)
+    failed = check_design(d, only=cheap).failed or check_design(d, sampled=False).failed
+    return tuple(f"{c.name} {c.shown[0]:.3g} vs {c.shown[1]:.3g} {c.shown[2]}" for c in failed)
 
 
 def _robust_best(design: Design, nominal: Design, spec: Spec,
                  preds: list[Prediction]) -> tuple[Prediction, float]:
-    """Among the nominally feasible candidates, the one with the lowest worst-corner score.
+    """Among the nominally feasible candidates that pass the check over the box, the one with the
+    lowest worst-corner score (``inf`` when none passes the check: see :func:`gate_failures`).
 
     Corners are evaluated for a spread of candidates (per estimator and feed-forward choice: the two
     stiffest and the fastest-settling) to keep the analysis to seconds.
     """
-    ok = [p for p in preds if p.score(spec, nominal) < 1.0]
+    nominal_ok = [p for p in preds if p.score(spec, nominal) < 1.0]
+    ok = [p for p in nominal_ok if not gate_failures(design, spec, p.candidate)]
+    if not ok:
+        return nominal_ok[0], math.inf
     picked: list[Prediction] = []
     for est in {p.candidate.estimator for p in ok}:
         for ff in (True, False):
@@ -300,7 +336,14 @@ def spec_limits(design: Design, spec: Spec | None = None) -> LimitReport:
     feasible = not limits
     if feasible and spec.is_robust(design):
         best, worst = _robust_best(design, nominal, spec, preds)
-        if worst >= 1.0:
+        failing = gate_failures(design, spec, best.candidate) if math.isinf(worst) else ()
+        if failing:
+            feasible = False
+            limits.append(Limit("robust", math.inf, 1.0, "1", "check", math.nan, "1",
+                                "no candidate that meets the spec on the nominal plant passes nanofb check over "
+                                f"the uncertainty box; the best ({best.candidate.label()}) fails "
+                                + "; ".join(failing)))
+        elif worst >= 1.0:
             lo, hi = 0.0, 1.0
             for _ in range(8):
                 mid = 0.5 * (lo + hi)

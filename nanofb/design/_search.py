@@ -1,10 +1,13 @@
 """``design_validate``: screen by analysis, simulate the best candidates, stop on the confidence rule.
 
 1. Screen (:func:`._limits.spec_limits`): the coarse grid of :mod:`._screen` on the nominal plant.
-2. Refine: around the best candidates, ``k_x`` x {1/2, 2}, ``Ts`` x {1/2, 2} (``>= Ts_min``), the
-   slow-pole rate x {1/3, 3}. Candidates meeting every predicted item are ranked by the spectral
-   radius (the fewest samples to settle: the cheapest validation, ``t_end = 10 tau``); the others follow
-   by score.
+2. Refine: around the best candidates, ``k_x`` x {1/2, 2} (and x 2**(+-1/2) for a robust spec),
+   ``Ts`` x {1/2, 2} (``>= Ts_min``), the slow-pole rate x {1/3, 3}. Candidates meeting every
+   predicted item with margin 0.9 are ranked by the cost of their validation (the spectral radius
+   sets ``t_end = 10 tau``, the scan length a floor); the others follow by score. A robust spec
+   simulates only candidates that pass ``nanofb check`` over the box (the closed-form calibration
+   limits of their loop structure: :func:`._limits.gate_failures`), the most robust of the limit
+   analysis first, then by the worst predicted corner.
 3. Simulate: each of the best :data:`N_SIMULATED` candidates is validated (``validate_design``: its
    estimator, the spec's items with 95 % upper confidence bounds, stick-slip on every run, the box's
    corners and samples when robust) with :data:`SEEDS` independent seeds of ``n_paths`` paths, then
@@ -26,7 +29,7 @@ from .._params import Design, Spec
 from .._schema import FILE_UNITS
 from ..sim import simulation_cost
 from ..validate import ValidationResult, default_t_end, validate_design
-from ._limits import Limit, LimitReport, spec_limits
+from ._limits import Limit, LimitReport, corner_score, gate_failures, spec_limits
 from ._screen import Candidate, Prediction, SearchBox, predict, round_sig
 
 __all__ = ["DesignSearch", "design_validate", "N_SIMULATED", "SEEDS"]
@@ -37,6 +40,8 @@ N_SIMULATED = 3
 SEEDS = 2
 SCREEN_PATHS = 8
 FINAL_PATHS = 20
+#: Robust search: candidates (passing the check over the box) ranked by their worst predicted corner.
+ROBUST_RANKED = 8
 
 
 @dataclass(frozen=True)
@@ -97,14 +102,32 @@ class DesignSearch:
         return json.dumps(doc, allow_nan=False, default=lambda v: None if isinstance(v, float) else str(v))
 
 
-def _refine(design: Design, spec: Spec, box: SearchBox, preds: list[Prediction]) -> list[Prediction]:
-    """Neighbours of the best few candidates, predicted; all predictions ranked (see the module docstring)."""
+def _robust_order(design: Design, spec: Spec, preds: list[Prediction], first: Candidate) -> list[Prediction]:
+    """A robust search's simulation order: the candidates that pass ``nanofb check`` over the box
+    (:func:`._limits.gate_failures`), the best of the limit analysis first, then the next
+    :data:`ROBUST_RANKED` of them by their worst predicted corner score; the others after."""
+    nominal = design.nominal()
+    passing = [p for p in preds if p.score(spec, nominal) < 1.0 and not gate_failures(design, spec, p.candidate)]
+    head = sorted(passing[:ROBUST_RANKED],
+                  key=lambda p: (p.candidate != first, max(p.score(spec, nominal),
+                                                           corner_score(design, p.candidate, spec))))
+    return head + [p for p in preds if p not in head]
+
+
+def _refine(design: Design, spec: Spec, box: SearchBox, preds: list[Prediction], *,
+            fine: bool = False) -> list[Prediction]:
+    """Neighbours of the best few candidates, predicted; all predictions ranked (see the module docstring).
+
+    ``fine`` (a robust search, whose calibration limits bound ``k_x`` from above and the lattice
+    from below) adds the ``k_x`` steps ``x 2**(+-1/2)``.
+    """
     seen = {p.candidate for p in preds}
     extra = []
+    steps = (0.5, 2 ** -0.5, 1.0, 2 ** 0.5, 2.0) if fine else (0.5, 1.0, 2.0)
     for p in preds[:3]:
         c = p.candidate
         rate = c.k_I / (design.plant.k_c + c.k_x)
-        for kx in (c.k_x / 2, c.k_x, c.k_x * 2):
+        for kx in (c.k_x * f for f in steps):
             for Ts in (c.Ts / 2, c.Ts, c.Ts * 2):
                 for r in (rate / 3, rate, rate * 3):
                     if not (box.k_x[0] <= kx <= box.k_x[1] and spec.Ts_min <= Ts * (1 + 1e-12)):
@@ -181,9 +204,10 @@ def design_validate(design: Design, *, spec: Spec | None = None, seed: int = 0, 
         say("NOT validated: " + "; ".join(limits.lines()))
         return DesignSearch(validated=False, design=replace(design, spec=spec), validation=None,
                             limits=limits)
-    preds = _refine(design.nominal(), spec, limits.box, list(limits.predictions))
-    if spec.is_robust(design) and limits.feasible:  # the candidate the corners were checked for first
-        preds = sorted(preds, key=lambda p: p.candidate != limits.best)
+    robust = spec.is_robust(design)
+    preds = _refine(design.nominal(), spec, limits.box, list(limits.predictions), fine=robust)
+    if robust and limits.feasible:
+        preds = _robust_order(design, spec, preds, limits.best)
     say(f"{len(preds)} candidates analysed; predicted best: {preds[0].candidate.label()} "
         f"(worst item ratio {preds[0].score(spec, design.nominal()):.3g})")
     tried: list[dict[str, Any]] = []

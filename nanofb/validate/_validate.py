@@ -143,21 +143,41 @@ class ValidationResult:
         return self.check.to_junit_xml(command="validate")
 
 
+def _corner_signs(k: int, max_corners: int) -> list[tuple[float, ...]]:
+    """Sign patterns of ``k`` offsets: all ``2**k`` when they fit, else a balanced subset.
+
+    The subset is the rows of a Sylvester-Hadamard matrix of order ``n > k`` (columns ``1..k``; row 0
+    is the diagonal all ``+``), then their fold-overs (every sign flipped; the first is all ``-``):
+    with ``max_corners <= n`` every offset is varied at both signs equally often and every pair of
+    offsets meets in all four sign combinations (an orthogonal array of strength 2). The former
+    choice, every ``2**k/max_corners``-th pattern in lexicographic order, left the last offsets at
+    ``+`` on every corner.
+    """
+    if 2 ** k <= max_corners:
+        return list(itertools.product((1.0, -1.0), repeat=k))
+    n = 1
+    while n <= k:
+        n *= 2
+    H = np.array([[1.0]])
+    while H.shape[0] < n:
+        H = np.block([[H, H], [H, -H]])
+    rows = [tuple(float(v) for v in r) for r in H[:, 1:k + 1]]
+    rows += [tuple(-v for v in r) for r in rows]
+    return rows[:max_corners]
+
+
 def box_corners(design: Design, *, max_corners: int = 16) -> list[Design]:
     """Designs at the corners of the uncertainty box ``nominal + [-|D|, |D|]``.
 
-    Only the non-zero offsets are varied; at most ``max_corners`` corners are
-    returned (all of them when there are few enough, else the two extreme
-    diagonals and alternating sign patterns, deterministically).
+    Only the non-zero offsets are varied; at most ``max_corners`` corners are returned (all of them
+    when there are few enough, else a balanced fractional factorial starting at the all-``+`` diagonal,
+    deterministically: :func:`_corner_signs`).
     """
     if design.uncertainty is None:
         return []
     u = design.uncertainty
     keys = [f.name for f in fields(Uncertainty) if getattr(u, f.name) != 0]
-    signs = list(itertools.product((1.0, -1.0), repeat=len(keys)))
-    if len(signs) > max_corners:
-        step = len(signs) / max_corners
-        signs = [signs[int(i * step)] for i in range(max_corners)]
+    signs = _corner_signs(len(keys), max_corners)
     out = []
     for sg in signs:
         vals = {k: s * abs(getattr(u, k)) for k, s in zip(keys, sg, strict=True)}
