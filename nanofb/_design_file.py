@@ -275,7 +275,9 @@ def _fmt(value: Any, name: str) -> Any:
     if isinstance(value, bool | str):
         return value
     unit = _schema.FILE_UNITS[name]
-    return float(value) if unit == "1" else f"{value!r} {unit}"
+    if unit == "1":
+        return value if isinstance(value, int) else float(value)  # an integer key (dac_bits) stays one
+    return f"{value!r} {unit}"
 
 
 def _comment_line(line: str) -> str:

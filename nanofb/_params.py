@@ -336,6 +336,16 @@ class ControllerParams:
         (default the filter's own, pi).
     kalman_disturbance : float or None
         ``controller.kalman_disturbance`` [nN^2/s]: random-walk intensity of an estimated constant force.
+    latency : float or None
+        ``controller.latency`` [s]: computation delay, ``0 <= latency < Ts``: the command computed at
+        ``t_k`` acts from ``t_k + latency``, the previous one holds until then. ``None``: none.
+    dac_bits : int or None
+        ``controller.dac_bits``: resolution of the actuator's DAC (an integer, 1 to 32), with
+        ``dac_range``: the applied command is ``u`` rounded to the grid ``j LSB``,
+        ``LSB = dac_range / 2**dac_bits``, within ``[0, dac_range]``. ``None``: an ideal actuator.
+    dac_range : float or None
+        ``controller.dac_range`` [nm]: the actuator's travel (the piezo stage position ``u`` spans
+        ``[0, dac_range]``), with ``dac_bits``.
     """
 
     k_x: float
@@ -348,9 +358,13 @@ class ControllerParams:
     lowpass_tau: float | None = None
     kalman_design_phase: float | None = None
     kalman_disturbance: float | None = None
+    latency: float | None = None
+    dac_bits: int | None = None
+    dac_range: float | None = None
 
     def __post_init__(self) -> None:
         _check(self, "controller")
+        self._check_actuator()
         if self.Ts is not None and integer_ratio(self.T, self.Ts) is None:
             raise DesignError(
                 "controller.Ts", f"T = {self.T:g} s must be an integer multiple of Ts = {self.Ts:g} s"
@@ -369,6 +383,31 @@ class ControllerParams:
             if getattr(self, key) is not None and self.estimator != "kalman":
                 raise DesignError(f"controller.{key}",
                                   f"is for the kalman estimator only, not {self.estimator!r}")
+
+    def _check_actuator(self) -> None:
+        """``latency < Ts``; ``dac_bits`` an integer 1..32 and given together with ``dac_range``."""
+        if self.latency is not None and not self.latency < self.sample_period:
+            raise DesignError("controller.latency", f"must be less than one sample period Ts = "
+                              f"{self.sample_period:g} s, got {self.latency:g} s")
+        if (self.dac_bits is None) != (self.dac_range is None):
+            given, other = ("dac_bits", "dac_range") if self.dac_range is None else ("dac_range", "dac_bits")
+            raise DesignError(f"controller.{given}", f"needs {other} too (the DAC's grid is "
+                              "dac_range/2**dac_bits)")
+        if self.dac_bits is not None:
+            bits = self.dac_bits
+            if bits != int(bits) or not 1 <= bits <= 32:
+                raise DesignError("controller.dac_bits", f"must be an integer from 1 to 32, got {bits:g}")
+            object.__setattr__(self, "dac_bits", int(bits))
+
+    @property
+    def dac_lsb(self) -> float | None:
+        """The DAC's step ``dac_range / 2**dac_bits`` [nm]; ``None`` for an ideal actuator."""
+        return None if self.dac_bits is None else self.dac_range / 2.0**self.dac_bits
+
+    @property
+    def delay(self) -> float:
+        """The latency [s], 0 when none is set."""
+        return 0.0 if self.latency is None else self.latency
 
     @property
     def sample_period(self) -> float:

@@ -186,9 +186,11 @@ def example_toml(design: Design, *, description: str | None = None) -> str:
     lines += [f'{k} = "{_number(v)} {FILE_UNITS[k]}"' for k, v in c.gains().items()]
     if c.estimator != "paper" or not c.feedforward:
         lines += [f"estimator = {json.dumps(c.estimator)}", f"feedforward = {str(c.feedforward).lower()}"]
-    options = ("lowpass_tau", "kalman_design_phase", "kalman_disturbance")
+    options = ("lowpass_tau", "kalman_design_phase", "kalman_disturbance", "latency", "dac_range")
     lines += [f'{k} = "{_number(getattr(c, k))} {FILE_UNITS[k]}"'
               for k in options if getattr(c, k) is not None]
+    if c.dac_bits is not None:
+        lines.append(f"dac_bits = {c.dac_bits}")
     if design.controller.Ts is None:
         Ts = _number(design.controller.sample_period)
         lines.append(f'# Ts = "{Ts} s"   # sample period; default T/100')

@@ -49,7 +49,7 @@ Examples of entries (issue 20's keys are written this way)::
     Alias("force_noise_asd", "nN*s**0.5", "nN/Hz**0.5", "force / frequency**0.5", "...",
           to_base=lambda A, c: square_of_decimal(A) / 2)
     # a controller number with a range (optional: a dataclass default of None)
-    Key("controller", "latency", "delay of the control output", "s", "s", "time", (0.0, 1.0),
+    Key("controller", "latency", "computation delay ...", "s", "s", "time", (0.0, 1e6),
         "nonnegative", default="0")
 """
 
@@ -371,6 +371,16 @@ KEYS: tuple[Key, ...] = (
     Key("controller", "kalman_disturbance", "random-walk intensity of a constant force the kalman "
         "estimator estimates (only with it)", "nN**2/s", "nN**2/s", "force**2 / time", (1e-30, 1e30),
         "positive", default="none"),
+    # controller hardware: computation delay and the actuator's DAC (docs/simulator.md, "Actuator")
+    Key("controller", "latency", "computation delay: the command computed at t_k acts from t_k + latency "
+        "(the previous one holds until then), 0 <= latency < Ts", "s", "s", "time", (0.0, 1e6),
+        "nonnegative", default="0"),
+    Key("controller", "dac_bits", "resolution of the actuator's DAC over dac_range: LSB = dac_range/2**bits "
+        "(only with dac_range; an integer)", "1", "1", "pure number", (1.0, 32.0), "positive",
+        default="none (ideal)"),
+    Key("controller", "dac_range", "travel of the actuator: u is held on the DAC grid within [0, dac_range], "
+        "saturating at the ends (only with dac_bits)", "nm", "nm", "length", (1e-9, 1e12), "positive",
+        default="none (ideal)"),
     # uncertainty: true plant = nominal + offset; the robust analysis uses |D|
     *(Key("uncertainty", f"D{k.name}", f"offset of {k.name} (true = nominal + D{k.name})", k.unit,
           k.file_unit, k.dimension, None, "any", default="0") for k in _PLANT if k.name in PERTURBED_KEYS),

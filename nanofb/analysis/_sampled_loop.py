@@ -40,6 +40,7 @@ from ..estimators import (
     EstimatorChoice,
     FeedbackLaw,
     LoopMaps,
+    actuator,
     closed_loop_maps,
     continuous_max_real,
     dlyap_balanced,
@@ -431,21 +432,48 @@ def _inter_sample(
     tp = design.true_plant()
     nodes, weights = np.polynomial.legendre.leggauss(8)
     K = tp.k_c + (2.0 * math.pi * tp.F_f2 / tp.a) * np.cos(np.asarray(theta_p, dtype=float))
+    d, lsb = actuator(design, Ts)
+
+    def tip(h: float) -> Any:
+        return sample_tip(m=tp.m, c=tp.F_f1 / (design.motion.v_star * v_ratio), K=K, D_xi=tp.D_xi, Ts=h)
+
+    if d == 0.0 and lsb == 0.0:  # the ideal actuator (arithmetic unchanged)
+        total = 0.0
+        for node, wgt in zip(nodes, weights, strict=True):
+            st = tip(float(0.5 * Ts * (node + 1.0)))
+            row = np.zeros(Ps.shape[:-1])
+            row[..., 0], row[..., 1], row[..., 4 + ne] = (
+                st.Phi[..., 0, 0],
+                st.Phi[..., 0, 1],
+                st.Gamma[..., 0] * tp.k_c,
+            )
+            var = np.einsum("...i,...ij,...j->...", row, Ps, row) + st.Q[..., 0, 0]
+            total += 0.5 * wgt * float(np.mean(var))
+        return float(math.sqrt(max(total, 0.0)))
+    # the delayed hold: the previous applied command (state 5 + ne) on [0, d), the new one after;
+    # each piece by its own Gauss-Legendre rule (the input switches at d)
     total = 0.0
-    for node, wgt in zip(nodes, weights, strict=True):
-        st = sample_tip(
-            m=tp.m,
-            c=tp.F_f1 / (design.motion.v_star * v_ratio),
-            K=K,
-            D_xi=tp.D_xi,
-            Ts=float(0.5 * Ts * (node + 1.0)),
-        )
-        row = np.zeros(Ps.shape[:-1])
-        row[..., 0], row[..., 1], row[..., 4 + ne] = (
-            st.Phi[..., 0, 0],
-            st.Phi[..., 0, 1],
-            st.Gamma[..., 0] * tp.k_c,
-        )
-        var = np.einsum("...i,...ij,...j->...", row, Ps, row) + st.Q[..., 0, 0]
-        total += 0.5 * wgt * float(np.mean(var))
+    early_end = tip(d).Gamma * tp.k_c if d > 0 else None
+    for lo, hi in ((0.0, d), (d, Ts)):
+        if hi <= lo:
+            continue
+        for node, wgt in zip(nodes, weights, strict=True):
+            tau = float(lo + 0.5 * (hi - lo) * (node + 1.0))
+            st = tip(tau)
+            row = np.zeros(Ps.shape[:-1])
+            row[..., 0], row[..., 1] = st.Phi[..., 0, 0], st.Phi[..., 0, 1]
+            extra = st.Q[..., 0, 0]
+            if tau < d:
+                row[..., 5 + ne] = st.Gamma[..., 0] * tp.k_c
+            else:
+                late = tip(tau - d) if tau > d else None
+                g_new = late.Gamma[..., 0] * tp.k_c if late is not None else 0.0
+                row[..., 4 + ne] = g_new
+                if d > 0:
+                    ph = late.Phi.copy() if late is not None else np.eye(3)
+                    ph[..., 2, 2] = 1.0
+                    row[..., 5 + ne] = np.einsum("...j,...j->...", ph[..., 0, :], early_end)
+                extra = extra + g_new * g_new * lsb * lsb / 12.0  # the new command's rounding error
+            var = np.einsum("...i,...ij,...j->...", row, Ps, row) + extra
+            total += 0.5 * wgt * (hi - lo) / Ts * float(np.mean(var))
     return float(math.sqrt(max(total, 0.0)))

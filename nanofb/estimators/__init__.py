@@ -37,6 +37,7 @@ from ._kalman import sampled_model as sampled_model
 from ._law import FeedbackLaw as FeedbackLaw
 from ._law import LawCoefficients as LawCoefficients
 from ._loop_maps import LoopMaps as LoopMaps
+from ._loop_maps import actuator as actuator
 from ._loop_maps import closed_loop_maps as closed_loop_maps
 from ._loop_maps import continuous_max_real as continuous_max_real
 from ._loop_maps import dlyap_balanced as dlyap_balanced

@@ -14,6 +14,13 @@ the law's discrete trapezoidal integrator and its linearized feed-forward, with 
 loop of the ``paper`` rule solved. State ``X_k = (e, w, xi, q, eh, du)`` after the update at
 ``t_k``; ``X_{k+1} = M X_k + N n_k`` with ``n_k = (plant noise on (e, w, s), nu)``.
 
+The actuator (``[controller] latency``, ``dac_bits``/``dac_range``): with a latency ``d`` the
+previous applied command ``uo`` holds on ``[t_k, t_k + d)`` (the standard augmented
+discretization, :func:`_delayed_hold`; ``uo`` is appended to ``X_k``); the DAC's rounding enters
+as additive white noise ``nq`` of variance ``LSB**2/12`` on the applied command (appended to
+``n_k``). The estimator's ``u_prev`` is the applied command's mean over the interval, ``ubar``
+(the controller knows its DAC and its delay): ``ye = (k_c'/k_c) s/Ts + (1 - k_c'/k_c) ubar + nu``.
+
 The linearization point is the tip's quasi-static orbit along the lattice
 (:func:`lattice_orbit`), not ``x = x*``: without the feed-forward the tip lags and leads the
 reference by ``~F_f2/(k_c + k_x)`` and its velocity swings (``0.73`` to ``1.6 v*`` for the
@@ -46,6 +53,7 @@ __all__ = [
     "spectral_radius",
     "frozen_radius",
     "settled_map",
+    "actuator",
 ]
 
 
@@ -105,13 +113,16 @@ def closed_loop_maps(
     shape = np.broadcast_shapes(
         np.shape(law_gain), np.shape(theta_p), np.shape(v_ratio), kI.shape, est.A.shape[:-2]
     )
-    st = _plant(design, Ts, np.broadcast_to(theta_p, shape), np.broadcast_to(v_ratio, shape))
+    th_b, v_b = np.broadcast_to(theta_p, shape), np.broadcast_to(v_ratio, shape)
+    st = _plant(design, Ts, th_b, v_b)
     kc_true = design.true_plant().k_c
     kap = kc_true / k_c
+    d, lsb = actuator(design, Ts)
     Phi, Gam = st.Phi, st.Gamma * kc_true  # the held command acts as the force k_c' du
     ne = est.n_states
-    nX = 5 + ne
-    nT = nX + 4
+    nX = 5 + ne + (d > 0)  # with a latency, the applied previous command uo is a state
+    nW = 4 + (lsb > 0)  # with a DAC, its rounding error nq is a noise input
+    nT = nX + nW
     E = np.broadcast_to(np.eye(nT), shape + (nT, nT))  # row i: the basis vector of variable i
     e, w, xi = E[..., 0, :], E[..., 1, :], E[..., 2 : 2 + ne, :]
     q, eh, du = E[..., 2 + ne, :], E[..., 3 + ne, :], E[..., 4 + ne, :]
@@ -120,16 +131,29 @@ def closed_loop_maps(
     def sc(v: Any) -> np.ndarray:
         return np.broadcast_to(v, shape)[..., None]
 
-    e1 = sc(Phi[..., 0, 0]) * e + sc(Phi[..., 0, 1]) * w + sc(Gam[..., 0]) * du + n_e
-    w1 = sc(Phi[..., 1, 0]) * e + sc(Phi[..., 1, 1]) * w + sc(Gam[..., 1]) * du + n_w
-    s1 = sc(Phi[..., 2, 0]) * e + sc(Phi[..., 2, 1]) * w + sc(Gam[..., 2]) * du + n_s
-    y = (kap / Ts) * s1 + (1.0 - kap) * du + nu
+    if d == 0.0 and lsb == 0.0:  # the ideal actuator (arithmetic unchanged)
+        e1 = sc(Phi[..., 0, 0]) * e + sc(Phi[..., 0, 1]) * w + sc(Gam[..., 0]) * du + n_e
+        w1 = sc(Phi[..., 1, 0]) * e + sc(Phi[..., 1, 1]) * w + sc(Gam[..., 1]) * du + n_w
+        s1 = sc(Phi[..., 2, 0]) * e + sc(Phi[..., 2, 1]) * w + sc(Gam[..., 2]) * du + n_s
+        y = (kap / Ts) * s1 + (1.0 - kap) * du + nu
+        uo1 = None
+        uprev = du
+    else:
+        ua = du + E[..., nX + 4, :] if lsb > 0 else du  # the applied command: du plus the DAC's error
+        G1, G0 = _delayed_hold(design, Ts, d, th_b, v_b, kc_true)
+        uo = E[..., 5 + ne, :] if d > 0 else ua
+        e1, w1, s1 = (sc(Phi[..., i, 0]) * e + sc(Phi[..., i, 1]) * w + sc(G1[..., i]) * ua
+                      + sc(G0[..., i]) * uo + n for i, n in enumerate((n_e, n_w, n_s)))
+        ubar = ((Ts - d) * ua + d * uo) / Ts  # the applied command's mean over the interval
+        y = (kap / Ts) * s1 + (1.0 - kap) * ubar + nu  # u_prev - F_m/k_c with u_prev = ubar
+        uo1 = ua if d > 0 else None
+        uprev = ubar
     A, B = (np.broadcast_to(M, shape + M.shape[-2:]) for M in (est.A, est.B))
     C, D = (np.broadcast_to(M, shape + M.shape[-2:]) for M in (est.C, est.D))
     E0 = (
         np.einsum("...n,...nj->...j", C[..., 0, :], xi)
         + sc(D[..., 0, 0]) * y
-        + sc(D[..., 0, 1]) * du
+        + sc(D[..., 0, 1]) * uprev
         + sc(D[..., 0, 3]) * e1
     )
     Du = np.broadcast_to(D[..., 0, 2], shape)
@@ -143,19 +167,50 @@ def closed_loop_maps(
     xi1 = (
         A @ xi
         + B[..., :, 0, None] * y[..., None, :]
-        + B[..., :, 1, None] * du[..., None, :]
+        + B[..., :, 1, None] * uprev[..., None, :]
         + B[..., :, 2, None] * du1[..., None, :]
         + B[..., :, 3, None] * e1[..., None, :]
     )
     q1 = q + 0.5 * Ts * (eh + eh1)
-    rows = np.concatenate(
-        [e1[..., None, :], w1[..., None, :], xi1, q1[..., None, :], eh1[..., None, :], du1[..., None, :]],
-        axis=-2,
-    )
-    W = np.zeros(shape + (4, 4))
+    parts = [e1[..., None, :], w1[..., None, :], xi1, q1[..., None, :], eh1[..., None, :], du1[..., None, :]]
+    if uo1 is not None:
+        parts.append(uo1[..., None, :])
+    rows = np.concatenate(parts, axis=-2)
+    W = np.zeros(shape + (nW, nW))
     W[..., :3, :3] = st.Q
     W[..., 3, 3] = design.plant.D_eta / (Ts * k_c**2)
+    if lsb > 0:
+        W[..., 4, 4] = lsb * lsb / 12.0  # uniform rounding error on the command (docs/analysis.md)
     return LoopMaps(M=rows[..., :nX], N=rows[..., nX:], W=W, unique=den > 0, n_est=ne)
+
+
+def actuator(design: Design, Ts: float) -> tuple[float, float]:
+    """``(latency, LSB)`` of the design's actuator [s, nm] (0 for none); the latency must be below ``Ts``."""
+    c = design.controller
+    d = c.delay
+    if not d < Ts:
+        raise DesignError("controller.latency", f"must be less than the sample period Ts = {Ts:g} s, "
+                          f"got {d:g} s")
+    return d, (c.dac_lsb or 0.0)
+
+
+def _delayed_hold(design: Design, Ts: float, d: float, theta_p: np.ndarray, v_ratio: np.ndarray,
+                  kc_true: float) -> tuple[np.ndarray, np.ndarray]:
+    """Input vectors of the delayed hold: ``(Gamma_1, Gamma_0)`` of the new and the previous command.
+
+    With delay ``d`` the previous command holds on ``[t_k, t_k + d)`` and the new one on
+    ``[t_k + d, t_k+1)``: ``Gamma_1 = int_0^{Ts-d} e^{As} ds B`` and
+    ``Gamma_0 = e^{A(Ts-d)} int_0^d e^{As} ds B`` (the ``s`` row integrates on: ``Phi[2, 2] = 1``),
+    times ``k_c'`` (the command acts as the force ``k_c' u``). ``d = 0``: ``(Gamma, 0)``.
+    """
+    late = _plant(design, Ts - d, theta_p, v_ratio)
+    G1 = late.Gamma * kc_true
+    if d == 0.0:
+        return G1, np.zeros_like(G1)
+    early = _plant(design, d, theta_p, v_ratio)
+    P1 = late.Phi.copy()
+    P1[..., 2, 2] = 1.0
+    return G1, np.einsum("...ij,...j->...i", P1, early.Gamma) * kc_true
 
 
 def lattice_orbit(

@@ -29,10 +29,23 @@ from numba import prange, types
 
 from ._jit import njit
 from ._kcontrol import INIT_TYPE, STEP_TYPE, CompiledController
-from ._kernel import IP_FRIC, IP_MODEL, IP_NSUB, MODEL_OVERDAMPED, interval, measurement_noise, path_key
+from ._kernel import (
+    FA_LSB,
+    FA_QMAX,
+    FAIL_SATURATED,
+    IP_FRIC,
+    IP_MODEL,
+    IP_NLAT,
+    IP_NSUB,
+    MODEL_OVERDAMPED,
+    dac,
+    interval,
+    measurement_noise,
+    path_key,
+)
 from ._steps import FP_DT, FP_KC, FP_SIGETA, FP_VS, OK, fp_tuple, slaved_velocity
 
-__all__ = ["run_compiled", "drive_sampled", "drive_ramp", "init_paths", "load_drivers",
+__all__ = ["run_compiled", "apply_dac", "drive_sampled", "drive_ramp", "init_paths", "load_drivers",
            "DRIVERS", "N_OUT", "OUT_NAMES"]
 
 OUT_NAMES = ("x", "v", "v_avg", "u", "xhat", "F_p")
@@ -59,54 +72,69 @@ def _blank(out, p, i0):
 
 @njit(cache=True, error_model="numpy")
 def _sampled_path(p, step, x, v, status, tfail, counts, u, xhat, xprev, state, params,
-                  k0, n_blk, stride, Ts, fp, ip, out, ws, wi):
-    model, code, nsub = ip[IP_MODEL], ip[IP_FRIC], ip[IP_NSUB]
+                  k0, n_blk, stride, Ts, fp, ip, out, ws, wi, ua, uo):
+    model, code, nsub, nlat = ip[IP_MODEL], ip[IP_FRIC], ip[IP_NSUB], ip[IP_NLAT]
     pk = path_key(ip, p)
     fpt = fp_tuple(fp)
     dt, kc, sig_eta = fp[FP_DT], fp[FP_KC], fp[FP_SIGETA]
+    lsb, qmax = fp[FA_LSB], fp[FA_QMAX]
+    ideal = nlat == 0 and lsb == 0.0
     Tsk = nsub * dt
     st_dw, st_hid, st_lev = ws[p, 2], wi[p, 0], wi[p, 1]
     row = state[p]
     xp, vp, up, xh, xs = x[p], v[p], u[p], xhat[p], xprev[p]
+    ap, ao = ua[p], uo[p]  # the applied command (on the DAC grid) and the one before it
     for k in range(k0, k0 + n_blk):
         n0 = k * nsub
-        xp, vp, fsum, fail, tf = interval(pk, xp, vp, up, 0.0, n0 * dt, n0, ip, fpt, counts, p,
-                                          st_dw, st_hid, st_lev)
+        xp, vp, fsum, fail, tf = interval(pk, xp, vp, ap, 0.0, n0 * dt, n0, ip, fpt, counts, p,
+                                          st_dw, st_hid, st_lev, ao, nlat)
         if fail != OK:
             status[p], tfail[p] = fail, tf
             _blank(out, p, (k + stride) // stride)
             break
         if model == MODEL_OVERDAMPED:  # same arithmetic as advance's u0 + u_rate n_int Ts (u_rate = 0)
-            vp = slaved_velocity(xp, up + 0.0 * 1 * Tsk, code, fpt)
+            vp = slaved_velocity(xp, ap + 0.0 * 1 * Tsk, code, fpt)
         F_m = fsum / Tsk + measurement_noise(pk, k + 1, sig_eta)
-        up, xh = step(k + 1, (k + 1) * Ts, F_m, xp, up, row, params)
+        u_read = up if ideal else (nlat * ao + (nsub - nlat) * ap) / nsub  # the applied mean
+        up, xh = step(k + 1, (k + 1) * Ts, F_m, xp, u_read, row, params)
+        ao = ap
+        ap, sat = dac(up, lsb, qmax)
         if (k + 1) % stride == 0:
-            _store(out, p, (k + 1) // stride, xp, vp, (xp - xs) / (stride * Ts), up, xh, kc)
+            _store(out, p, (k + 1) // stride, xp, vp, (xp - xs) / (stride * Ts), ap, xh, kc)
             xs = xp
+        if sat:
+            status[p], tfail[p] = FAIL_SATURATED, (k + 1) * Ts
+            _blank(out, p, (k + 1) // stride + 1)
+            break
     x[p], v[p], u[p], xhat[p], xprev[p] = xp, vp, up, xh, xs
+    ua[p], uo[p] = ap, ao
 
 
 _SAMPLED_SIG = types.void(STEP_TYPE, _a1, _a1, _i1, _a1, _i2, _a1, _a1, _a1, _a2, _a1, _i8, _i8, _i8, _f8,
-                          _a1, _i1, _a3, _a3, _i3)
+                          _a1, _i1, _a3, _a3, _i3, _a1, _a1)
 _RAMP_SIG = types.void(_a1, _a1, _i1, _a1, _i2, _a1, _a1, _i8, _i8, _i8, _f8, _a1, _i1, _a3, _a3, _i3)
 _INIT_SIG = types.void(INIT_TYPE, _a1, _a2, _a1, _a1, _a1)
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
 def drive_sampled(step, x, v, status, tfail, counts, u, xhat, xprev, state, params,
-                  k0, n_blk, stride, Ts, fp, ip, out, ws, wi):
+                  k0, n_blk, stride, Ts, fp, ip, out, ws, wi, ua, uo):
     """Run samples ``k0 .. k0 + n_blk - 1`` of every live path under the controller ``step`` (in place).
 
-    ``u, xhat, xprev`` are the held control, the last estimate and the position at the last
-    output; ``state`` the controller's rows; ``out[N_OUT, P, n_save]`` the outputs, stored at
-    samples that are multiples of ``stride`` (NaN after a failure). Other arguments as
+    ``u, xhat, xprev`` are the controller's last command, the last estimate and the position at
+    the last output; ``ua, uo`` the applied command (the DAC's value of ``u``) and the one before
+    it, which holds for the latency's ``ip[IP_NLAT]`` base steps into a sample; ``state`` the
+    controller's rows; ``out[N_OUT, P, n_save]`` the outputs, stored at samples that are multiples
+    of ``stride`` (NaN after a failure; ``u`` is the applied command). With an actuator the
+    controller's ``u_prev`` is the applied command's mean over the interval; a command outside the
+    DAC's range stops the path (``FAIL_SATURATED``). Other arguments as
     :func:`nanofb.sim._kernel.advance`.
     """
     for p in prange(x.shape[0]):
         if status[p] != 0:
             continue
         _sampled_path(p, step, x, v, status, tfail, counts, u, xhat, xprev, state, params,
-                      k0, n_blk, stride, Ts, fp, ip, out, ws, wi)
+                      k0, n_blk, stride, Ts, fp, ip, out, ws, wi, ua, uo)
 
 
 @njit(cache=True, error_model="numpy")
@@ -125,7 +153,7 @@ def _ramp_path(p, x, v, status, tfail, counts, u, xprev, i0, n_out, stride, Ts, 
         fail = OK
         for kk in range(stride):
             xp, vp, _, fail, tf = interval(pk, xp, vp, up, vs, t0, n0 + kk * nsub, ip, fpt, counts, p,
-                                           st_dw, st_hid, st_lev)
+                                           st_dw, st_hid, st_lev, up, 0)
             if fail != OK:
                 break
         if fail != OK:
@@ -154,6 +182,21 @@ def init_paths(init, x, state, params, u, xhat):
     """``u[p], xhat[p] = init(x[p], state[p], params)`` for every path."""
     for p in range(x.shape[0]):
         u[p], xhat[p] = init(x[p], state[p], params)
+
+
+def apply_dac(u: np.ndarray, fp: np.ndarray, status: np.ndarray, tfail: np.ndarray, t: float = 0.0
+              ) -> np.ndarray:
+    """The applied commands of the paths (the kernel's :func:`~nanofb.sim._kernel.dac`, same arithmetic).
+
+    A live path whose command saturates is stopped (``status = FAIL_SATURATED``, ``tfail = t``).
+    """
+    lsb, qmax = fp[FA_LSB], fp[FA_QMAX]
+    if lsb == 0.0:
+        return np.array(u, dtype=float)
+    j = np.floor(np.asarray(u, dtype=float) / lsb + 0.5)
+    sat = ((j < 0.0) | (j > qmax)) & (status == 0)
+    status[sat], tfail[sat] = FAIL_SATURATED, t
+    return np.clip(j, 0.0, qmax) * lsb
 
 
 _LOADED: list[bool] = []  # set once the drivers are compiled or loaded in this process
@@ -193,9 +236,11 @@ def run_compiled(cc: CompiledController, params: np.ndarray, n_state: int, *, x,
     state = np.zeros((P, n_state))
     u, xhat = np.empty(P), np.empty(P)
     init_paths(cc.init, x, state, params, u, xhat)
+    ua = u.copy() if cc.step is None else apply_dac(u, fp, status, tfail)
+    uo = ua.copy()
     if v_init is not None:
-        v[:] = v_init(u)
-    for q, arr in enumerate((x, v, v, u, xhat, fp[FP_KC] * (u - x))):
+        v[:] = v_init(ua)
+    for q, arr in enumerate((x, v, v, ua, xhat, fp[FP_KC] * (ua - x))):
         out[q, :, 0] = arr
     xprev = x.copy()
     for k0 in range(0, n_samples, block):
@@ -205,7 +250,7 @@ def run_compiled(cc: CompiledController, params: np.ndarray, n_state: int, *, x,
                        fp, ip, out, ws, wi)
         else:
             drive_sampled(cc.step, x, v, status, tfail, counts, u, xhat, xprev, state, params, k0, n_blk,
-                          stride, Ts, fp, ip, out, ws, wi)
+                          stride, Ts, fp, ip, out, ws, wi, ua, uo)
         if bar is not None:
             bar.update(n_blk)
         if guard is not None:

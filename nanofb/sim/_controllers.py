@@ -81,13 +81,16 @@ class Measurement:
     """What a controller sees at sample ``k``: time, measured force, and the true position.
 
     ``x`` is there for the idealized estimators (``analysis``, ``ideal``);
-    a realizable estimator uses ``F_m`` only.
+    a realizable estimator uses ``F_m`` only. ``u`` is the applied command's mean over the
+    interval when the design has an actuator (``[controller] latency``, ``dac_bits``), which the
+    estimator reads as ``u_prev``; ``None`` (an ideal actuator): the controller's own last command.
     """
 
     k: int
     t: float
     F_m: np.ndarray
     x: np.ndarray
+    u: np.ndarray | None = None
 
 
 class Estimator:
@@ -318,7 +321,7 @@ class SampledController(PythonController):
             roots = self.law.loop_roots(y.t, Fhat)
             xhat = self.law.solve_loop(y.t, Fhat, self._xhat)
         else:
-            xhat = self.est.update(y, self._u)
+            xhat = self.est.update(y, self._u if y.u is None else y.u)
             roots = self.law.loop_roots(y.t, self.est.Fhat) if self._check_loop else None
         if roots is not None:
             np.maximum(self.roots_max, roots, out=self.roots_max)

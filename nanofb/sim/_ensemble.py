@@ -13,21 +13,25 @@ import numpy as np
 from .._config import cost_limits, open_progress_bar, progress_enabled, threads
 from .._design_file import design_to_toml
 from .._params import Design, DesignError
-from ._closed_loop import DRIVERS, N_OUT, OUT_NAMES, run_compiled
+from ._closed_loop import DRIVERS, N_OUT, OUT_NAMES, apply_dac, run_compiled
 from ._controllers import Measurement, PaperEstimator, PythonController, SampledController, loop_unique
 from ._first_run import compile_note
 from ._friction import FRICTION_LAWS
 from ._integrators import MODELS, SCHEMES
 from ._kernel import (
+    FA_LSB,
+    FA_QMAX,
     IP_BASE,
     IP_FIRST,
     IP_FRIC,
     IP_LEVELS,
     IP_MODEL,
+    IP_NLAT,
     IP_NSUB,
     IP_SCHEME,
     IP_SEED,
     N_COUNTS,
+    N_FPA,
     N_IP,
     advance,
     advance_serial,
@@ -63,7 +67,6 @@ from ._steps import (
     FP_VMAX,
     FP_VS,
     FP_XMAX,
-    N_FP,
     slaved_velocity,
 )
 
@@ -247,7 +250,7 @@ def _kernel_arrays(design: Design, s: SimSettings) -> tuple[np.ndarray, np.ndarr
     """The kernel's float and integer parameter vectors ``(fp, ip)`` for a run."""
     tp, step = design.true_plant(), s.step
     vs = design.motion.v_star
-    fp = np.zeros(N_FP)
+    fp = np.zeros(N_FPA)
     fp[FP_KC], fp[FP_M], fp[FP_F0], fp[FP_F1], fp[FP_F2] = tp.k_c, tp.m, tp.F_f0, tp.F_f1, tp.F_f2
     fp[FP_V1], fp[FP_A] = tp.v_1, tp.a
     fp[FP_DPHI] = design.uncertainty.Dphi if design.uncertainty is not None else 0.0
@@ -265,7 +268,24 @@ def _kernel_arrays(design: Design, s: SimSettings) -> tuple[np.ndarray, np.ndarr
     ip[IP_FRIC] = FRICTION_LAWS[s.friction].code
     ip[IP_BASE], ip[IP_LEVELS], ip[IP_NSUB] = s.brownian_level, step.max_level, s.n_sub
     ip[IP_SEED], ip[IP_FIRST] = s.seed, s.first_path
+    ip[IP_NLAT], fp[FA_LSB], fp[FA_QMAX] = actuator_slots(design, s)
     return fp, ip
+
+
+def actuator_slots(design: Design, s: SimSettings) -> tuple[int, float, float]:
+    """``(latency in base steps, LSB [nm], largest DAC code)`` of a run; ``(0, 0, 0)``: ideal actuator.
+
+    The latency is applied on the base-step grid: ``round(latency/dt)`` steps (within ``dt/2``;
+    the run's ``latency_applied`` attribute says how much); it must stay below one sample.
+    """
+    c = design.controller
+    n_lat = int(round(c.delay / s.dt))
+    if c.delay > 0 and not n_lat < s.n_sub:
+        raise DesignError("controller.latency", f"{c.delay:g} s must be less than the sample period "
+                          f"Ts = {s.Ts:g} s")
+    if c.dac_bits is None:
+        return n_lat, 0.0, 0.0
+    return n_lat, c.dac_lsb, 2.0**c.dac_bits - 1.0
 
 
 def _run(design: Design, s: SimSettings, fp: np.ndarray, ip: np.ndarray) -> SimResult:
@@ -320,6 +340,8 @@ def _run(design: Design, s: SimSettings, fp: np.ndarray, ip: np.ndarray) -> SimR
             "wall_time_s": wall, "step": s.step, "v_floor": fp[FP_VFLOOR], **s.choice.attrs(),
             "design_toml": design_to_toml(design), "controller_impl": s.impl}
     info.update(info_extra)
+    if ip[IP_NLAT] or fp[FA_LSB]:
+        info.update({"latency_applied": int(ip[IP_NLAT]) * s.dt, "dac_lsb": float(fp[FA_LSB])})
     ds = build_dataset(dict(zip(OUT_NAMES, out, strict=True)), np.arange(s.n_save) * stride * Ts,
                        design.motion.v_star, status, tfail, diag, info)
     return SimResult(ds)
@@ -332,13 +354,17 @@ def _run_python(ctrl: PythonController, *, x, v, status, tfail, counts, fp, ip, 
     fint = np.zeros(P)
     eta = np.zeros(P)
     u = np.asarray(ctrl.start(x.copy()), dtype=float)
+    n_lat, n_sub_f = int(ip[IP_NLAT]), float(n_sub)
+    actuated = bool(ctrl.feedback and (n_lat or fp[FA_LSB]))  # the open loop's ramp is ideal
+    ua = apply_dac(u, fp, status, tfail) if actuated else u  # the applied command (module _closed_loop)
+    uo = ua.copy()
     if v_init is not None:
-        v[:] = v_init(u)
+        v[:] = v_init(ua)
     kc = fp[FP_KC]
 
     def store(i: int, x_prev: np.ndarray) -> None:
         v_avg = v if i == 0 else (x - x_prev) / (stride * Ts)
-        for q, arr in enumerate((x, v, v_avg, u, ctrl.xhat, kc * (u - x))):
+        for q, arr in enumerate((x, v, v_avg, ua, ctrl.xhat, kc * (ua - x))):
             out[q, :, i] = arr
 
     store(0, x)
@@ -350,8 +376,14 @@ def _run_python(ctrl: PythonController, *, x, v, status, tfail, counts, fp, ip, 
     kernel = advance if (P >= 2 and work_per_call >= _PARALLEL_MIN_STEPS) else advance_serial
     if ctrl.feedback:
         for k in range(n_samples):
-            kernel(x, v, status, tfail, counts, u, u_rate, k * n_sub, k, 1, fp, ip, fint, eta, ws, wi)
-            u = np.asarray(ctrl.sample(Measurement(k + 1, (k + 1) * Ts, fint + eta, x.copy())), dtype=float)
+            kernel(x, v, status, tfail, counts, ua, uo, u_rate, k * n_sub, k, 1, fp, ip, fint, eta, ws, wi)
+            u_read = (n_lat * uo + (n_sub_f - n_lat) * ua) / n_sub_f if actuated else None
+            u = np.asarray(ctrl.sample(Measurement(k + 1, (k + 1) * Ts, fint + eta, x.copy(), u_read)),
+                           dtype=float)
+            if actuated:
+                uo, ua = ua, apply_dac(u, fp, status, tfail, (k + 1) * Ts)
+            else:
+                ua = u
             if (k + 1) % stride == 0:
                 store((k + 1) // stride, x_prev)
                 x_prev = x.copy()
@@ -364,9 +396,10 @@ def _run_python(ctrl: PythonController, *, x, v, status, tfail, counts, fp, ip, 
     else:
         for i in range(1, n_samples // stride + 1):
             k = (i - 1) * stride
-            kernel(x, v, status, tfail, counts, u, u_rate, k * n_sub, k, stride, fp, ip, fint, eta, ws, wi)
+            kernel(x, v, status, tfail, counts, u, u, u_rate, k * n_sub, k, stride, fp, ip, fint, eta, ws, wi)
             u = np.asarray(ctrl.sample(Measurement(k + stride, (k + stride) * Ts, fint + eta, x.copy())),
                            dtype=float)
+            ua = u
             store(i, x_prev)
             x_prev = x.copy()
             bar.update(stride)

@@ -79,6 +79,7 @@ from ._steps import (  # noqa: E402
     FP_VMAX,
     FP_VS,
     FP_XMAX,
+    N_FP,
     OK,
     fp_tuple,
     slaved_velocity,
@@ -91,8 +92,9 @@ from ._steps import (  # noqa: E402
 
 # integer parameter slots
 # IP_FIRST: global index of path 0 of this call in the seed's path streams (chunked ensembles)
-IP_SCHEME, IP_MODEL, IP_FRIC, IP_BASE, IP_LEVELS, IP_NSUB, IP_SEED, IP_FIRST = range(8)
-N_IP = 8
+# IP_NLAT: base steps of the controller's latency (the previous command holds that long into a sample)
+IP_SCHEME, IP_MODEL, IP_FRIC, IP_BASE, IP_LEVELS, IP_NSUB, IP_SEED, IP_FIRST, IP_NLAT = range(9)
+N_IP = 9
 SCHEME_EXP, SCHEME_EULER, SCHEME_IMPLICIT, SCHEME_EXP_TRAP, SCHEME_EXP_BRIDGE = 0, 1, 2, 3, 4
 MODEL_INERTIAL, MODEL_OVERDAMPED = 0, 1
 STREAM_ROOT, STREAM_BRIDGE, STREAM_RESID, STREAM_MEAS = 0, 1, 2, 4
@@ -101,6 +103,12 @@ C_STEPS, C_SPLITS, C_UNRESOLVED, C_FROZEN = range(4)
 N_COUNTS = 4
 #: Failure code of a path stopped by the work limit (module notes); after ``_steps.FAIL_*``.
 FAIL_UNRESOLVED = 5
+#: Failure code of a path whose command left the DAC's range (the stage at the end of its travel).
+FAIL_SATURATED = 6
+#: Actuator slots of the float parameters, after the plant's ``N_FP`` (``fp_tuple`` does not read them):
+#: the DAC's step ``LSB`` (0: an ideal actuator) and its largest code ``2**bits - 1``.
+FA_LSB, FA_QMAX = N_FP, N_FP + 1
+N_FPA = N_FP + 2
 #: Mean unresolved steps per base step over a sample interval above which a path stops: ``2**WORK_LEVEL``.
 WORK_LEVEL = 10
 _MAX_STACK = 72
@@ -148,10 +156,28 @@ def _base_increment_root(rk, n, j, b, dt):
 
 
 @njit(cache=True, error_model="numpy")
-def interval(pk, xp, vp, u0, u_rate, t0, n_first, ip, fpt, counts, p, st_dw, st_hid, st_lev):
+def dac(u, lsb, qmax):
+    """The applied command: ``u`` on the DAC grid ``j lsb``, ``0 <= j <= qmax``, and whether it saturated.
+
+    ``lsb = 0``: an ideal actuator (``u`` unchanged). Round half up: ``j = floor(u/lsb + 1/2)``.
+    """
+    if lsb == 0.0:
+        return u, False
+    j = np.floor(u / lsb + 0.5)
+    if j < 0.0:
+        return 0.0, True
+    if j > qmax:
+        return qmax * lsb, True
+    return j * lsb, False
+
+
+@njit(cache=True, error_model="numpy")
+def interval(pk, xp, vp, u0, u_rate, t0, n_first, ip, fpt, counts, p, st_dw, st_hid, st_lev, u_old, n_lat):
     """Integrate one path over one sample interval: ``nsub`` base steps from base step ``n_first``.
 
-    The control is ``u = u0 + u_rate (t - t0)`` (``u_rate = 0``: zero-order hold). ``pk`` is the
+    The control is ``u = u0 + u_rate (t - t0)`` (``u_rate = 0``: zero-order hold), except over the
+    first ``n_lat`` base steps, where the previous command ``u_old`` still holds (the controller's
+    latency; ``n_lat = 0``: none). ``pk`` is the
     path's key prefix, ``fpt`` the parameters as :func:`fp_tuple` returns them, ``counts[p]`` the
     path's counters, ``st_*`` its refinement stack. Every driver (open loop, the Python
     controllers' :func:`advance`, the compiled closed loop) integrates through this function.
@@ -186,7 +212,7 @@ def interval(pk, xp, vp, u0, u_rate, t0, n_first, ip, fpt, counts, p, st_dw, st_
             frac = math.ldexp(1.0, -int(lev))
             h = dt * frac
             t = (n + off) * dt
-            u_mid = u0 + u_rate * (t + 0.5 * h - t0)
+            u_mid = (u_old if i < n_lat else u0) + u_rate * (t + 0.5 * h - t0)
             dx, dv, rxx, rxv, rvv, refine, fail, frozen = _step(
                 scheme, model, xp, vp, t, h, dwn, u_mid, code, fpt
             )
@@ -250,7 +276,7 @@ def measurement_noise(pk, k, sig_eta):
 
 
 @njit(cache=True, error_model="numpy")
-def _run_path(p, x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip, fint, eta, ws, wi):
+def _run_path(p, x, v, status, tfail, counts, u0, u_old, u_rate, n0, k0, n_int, fp, ip, fint, eta, ws, wi):
     model, code, nsub = ip[IP_MODEL], ip[IP_FRIC], ip[IP_NSUB]
     pk = path_key(ip, p)
     dt = fp[FP_DT]
@@ -261,7 +287,7 @@ def _run_path(p, x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip,
     Ts = nsub * dt
     for k in range(n_int):
         xp, vp, fsum, fail, tf = interval(pk, xp, vp, u0, u_rate, t0, n0 + k * nsub, ip, fpt, counts, p,
-                                          st_dw, st_hid, st_lev)
+                                          st_dw, st_hid, st_lev, u_old, ip[IP_NLAT] if k == 0 else 0)
         if fail != OK:
             status[p] = fail
             tfail[p] = tf
@@ -277,7 +303,7 @@ def _run_path(p, x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip,
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def advance(x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip, fint, eta, ws, wi):
+def advance(x, v, status, tfail, counts, u0, u_old, u_rate, n0, k0, n_int, fp, ip, fint, eta, ws, wi):
     """Advance all live paths by ``n_int`` sample intervals (in place).
 
     Parameters
@@ -293,6 +319,8 @@ def advance(x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip, fint
         steps with the lattice force frozen.
     u0 : float64[P]
         Control at the start; ``u = u0 + u_rate (t - t_start)``.
+    u_old : float64[P]
+        The previous command, held over the first ``ip[IP_NLAT]`` base steps of the first interval.
     u_rate : float
         Ramp rate (``v*`` for the open loop, 0 for a zero-order hold).
     n0, k0 : int
@@ -310,16 +338,18 @@ def advance(x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip, fint
     for p in prange(x.shape[0]):
         if status[p] != 0:
             continue
-        _run_path(p, x, v, status, tfail, counts, u0[p], u_rate, n0, k0, n_int, fp, ip, fint, eta, ws, wi)
+        _run_path(p, x, v, status, tfail, counts, u0[p], u_old[p], u_rate, n0, k0, n_int, fp, ip, fint, eta,
+                  ws, wi)
 
 
 @njit(cache=True, error_model="numpy")
-def advance_serial(x, v, status, tfail, counts, u0, u_rate, n0, k0, n_int, fp, ip, fint, eta, ws, wi):
+def advance_serial(x, v, status, tfail, counts, u0, u_old, u_rate, n0, k0, n_int, fp, ip, fint, eta, ws, wi):
     """:func:`advance` on one thread (for calls too short to pay for a parallel launch)."""
     for p in range(x.shape[0]):
         if status[p] != 0:
             continue
-        _run_path(p, x, v, status, tfail, counts, u0[p], u_rate, n0, k0, n_int, fp, ip, fint, eta, ws, wi)
+        _run_path(p, x, v, status, tfail, counts, u0[p], u_old[p], u_rate, n0, k0, n_int, fp, ip, fint, eta,
+                  ws, wi)
 
 
 def workspace(n_paths: int) -> tuple[np.ndarray, np.ndarray]:

@@ -25,7 +25,8 @@ __all__ = ["SimResult", "SimPlot", "PANELS", "REASONS", "build_dataset", "MIN_ST
 MIN_STATIONARY_PATHS = 3
 
 #: Failure code -> reason (``ok`` for a path that reached ``t_end``).
-REASONS = {0: "ok", 1: "v<=0", 2: "non-finite", 3: "diverged", 4: "newton-failed", 5: "unresolved"}
+REASONS = {0: "ok", 1: "v<=0", 2: "non-finite", 3: "diverged", 4: "newton-failed", 5: "unresolved",
+           6: "saturated"}
 
 _VARS = {
     "x": ("nm", "tip position"),
@@ -60,7 +61,8 @@ def _attr(value: Any) -> Any:
 
 
 #: CF flag names of ``status_code`` (blank-separated words, CF section 3.5).
-_FLAG_MEANINGS = " ".join(("ok", "velocity_not_positive", "non_finite", "diverged", "newton_failed"))
+_FLAG_MEANINGS = " ".join(("ok", "velocity_not_positive", "non_finite", "diverged", "newton_failed",
+                           "unresolved", "saturated"))
 
 _REFERENCE = ("J. Zhang, R.-B. Wu, L. Miao, N. Xi, C.-W. Li, Y.-C. Wang, T.-J. Tarn, Suppressing nano-scale "
               "stick-slip motion by feedback, Journal of Applied Physics (2012), doi:10.1063/1.3692567")
