@@ -122,6 +122,7 @@ class Prediction:
     hold_ratio: float
     v_star: float
     friction: str = "smooth"
+    p_q: float = 0.0  # Var x of the DAC's rounding (white noise LSB^2/12 on the command)
 
     @property
     def stable(self) -> bool:
@@ -132,7 +133,8 @@ class Prediction:
         """Predicted ``sigma_x`` [nm] at these noise strengths (default the plant's)."""
         D_xi = self.D_xi if D_xi is None else D_xi
         D_eta = self.D_eta if D_eta is None else D_eta
-        return math.sqrt(max(D_xi * self.p_xi + D_eta * self.p_eta, 0.0)) if self.rho < 1 else math.inf
+        var = D_xi * self.p_xi + D_eta * self.p_eta + self.p_q
+        return math.sqrt(max(var, 0.0)) if self.rho < 1 else math.inf
 
     def sigma_v(self, D_xi: float | None = None, D_eta: float | None = None) -> float:
         """Predicted sample-instant ``sigma_v`` [nm/s]."""
@@ -168,26 +170,37 @@ def slip_index(design: Design, feedforward: bool, k_x: float) -> tuple[float, bo
 
 def predict(design: Design, cand: Candidate) -> Prediction:
     """The predicted metrics of ``cand`` on ``design``'s true plant (nominal controller)."""
-    d = cand.apply(design)
     p = design.plant
+    if not cand.Ts > design.controller.delay:  # the latency must fit in a sample: not a candidate
+        return Prediction(candidate=cand, rho=math.inf, p_xi=math.inf, p_eta=math.inf, pv_xi=math.inf,
+                          pv_eta=math.inf, D_xi=p.D_xi, D_eta=p.D_eta, slip_index=math.inf, orbit_ok=False,
+                          hold_ratio=math.inf, v_star=design.motion.v_star, friction=p.friction)
+    d = cand.apply(design)
+    quantized = d.controller.dac_bits is not None
+    ideal = replace(d, controller=replace(d.controller, dac_bits=None, dac_range=None)) if quantized else d
     params: dict[str, Any] = {}
     if cand.estimator == "kalman":
         params = {"D_xi": p.D_xi, "D_eta": p.D_eta if p.D_eta > 0 else 1e-30}
-    rho, hold, px, pvx = _unit_cov(d, cand, params, xi=True)
+    rho, hold, px, pvx = _unit_cov(ideal, cand, params, xi=True)
     pe = pve = math.inf
+    pq = 0.0
     if rho < 1.0:
-        _, _, pe, pve = _unit_cov(d, cand, params, xi=False)
+        _, _, pe, pve = _unit_cov(ideal, cand, params, xi=False)
+        if quantized:
+            _, _, pq, _ = _unit_cov(d, cand, params, xi=None)
     index, ok = slip_index(d, cand.feedforward, cand.k_x)
     return Prediction(candidate=cand, rho=rho, p_xi=px, p_eta=pe, pv_xi=pvx, pv_eta=pve, D_xi=p.D_xi,
                       D_eta=p.D_eta, slip_index=index, orbit_ok=ok, hold_ratio=hold,
-                      v_star=design.motion.v_star, friction=p.friction)
+                      v_star=design.motion.v_star, friction=p.friction, p_q=pq)
 
 
 def _unit_cov(d: Design, cand: Candidate, params: dict[str, Any], *,
-              xi: bool) -> tuple[float, float, float, float]:
-    """``(rho, hold_ratio, Var x, Var v)``, the variances per unit strength of one noise source."""
+              xi: bool | None) -> tuple[float, float, float, float]:
+    """``(rho, hold_ratio, Var x, Var v)``, the variances per unit strength of one noise source
+    (``xi=None``: neither, the DAC's rounding alone)."""
     p = d.plant
-    unit = {"D_xi": 1.0, "D_eta": 0.0} if xi else {"D_xi": 0.0, "D_eta": 1.0}
+    unit = ({"D_xi": 0.0, "D_eta": 0.0} if xi is None else
+            {"D_xi": 1.0, "D_eta": 0.0} if xi else {"D_xi": 0.0, "D_eta": 1.0})
     r = sampled_loop(replace(d, plant=replace(p, **unit)), estimator=cand.estimator,
                      feedforward=cand.feedforward, n_phases=_PHASES, periodic=False, covariance=True,
                      **params)
