@@ -180,7 +180,7 @@ def as_internal(value: Any, unit: str, key: str) -> Any:
     except Exception:  # pint.DimensionalityError (pint is not imported in this layer)
         want = value._REGISTRY.Quantity(1, unit).dimensionality
         raise DesignError(key, f"wrong dimension: {value:~} is {value.dimensionality}, "
-                               f"expected {want} (e.g. {unit})") from None
+                               f"expected {want} (e.g. {_schema.shown_unit(key, unit)})") from None
     magnitude = converted.magnitude
     if isinstance(magnitude, bool) or not isinstance(magnitude, int | float) and not (
             hasattr(magnitude, "shape") and magnitude.shape == () and magnitude.dtype.kind in "iuf"):
@@ -206,9 +206,9 @@ def _check(obj: Any, section: str) -> None:
             raise DesignError(key, f"must be finite, got {value}")
         rule = rules[f.name]
         if rule == "positive" and not value > 0:
-            raise DesignError(key, f"must be > 0, got {value:g} {UNITS[f.name]}")
+            raise DesignError(key, f"must be > 0, got {value:g} {_schema.FILE_UNITS[f.name]}")
         if rule == "nonnegative" and not value >= 0:
-            raise DesignError(key, f"must be >= 0, got {value:g} {UNITS[f.name]}")
+            raise DesignError(key, f"must be >= 0, got {value:g} {_schema.FILE_UNITS[f.name]}")
         object.__setattr__(obj, f.name, float(value))
 
 
@@ -466,7 +466,8 @@ class Spec:
             lo, hi = getattr(self, f"{name}_min"), getattr(self, f"{name}_max")
             if lo is not None and hi is not None and not lo <= hi:
                 raise DesignError(f"spec.{name}_min",
-                                  f"{lo:g} {UNITS[name]} exceeds {name}_max = {hi:g} {UNITS[name]}")
+                                  f"{lo:g} {_schema.FILE_UNITS[name]} exceeds {name}_max = {hi:g} "
+                                  f"{_schema.FILE_UNITS[name]}")
 
     def sigma_x_limit(self, design: Design) -> float:
         """``sigma_x_max`` [nm], default ``a/4`` of ``design``."""

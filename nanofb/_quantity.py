@@ -28,6 +28,7 @@ from typing import Any
 
 import pint
 
+from . import _schema
 from ._params import DesignError
 
 __all__ = ["parse_quantity", "parse_magnitude_unit", "MAX_QUANTITY_CHARS", "MAX_EXPONENT"]
@@ -244,12 +245,13 @@ def parse_quantity(text: Any, unit: str, key: str) -> float:
         not finite.
     """
     ureg = _ureg()
+    eg = _schema.shown_unit(key, unit)  # the design-file spelling (N/m for k_x), the same number
     if isinstance(text, bool) or not isinstance(text, str | int | float):
-        raise DesignError(key, f"expected a string with units such as \"1 {unit}\", got {_show(text)}")
+        raise DesignError(key, f"expected a string with units such as \"1 {eg}\", got {_show(text)}")
     if isinstance(text, int | float):
         if unit not in ("1", "rad") and text != 0:
             shown = repr(text) if abs(text) < 1e15 else "1.5"
-            raise DesignError(key, f"a bare number needs units, write e.g. \"{shown} {unit}\"")
+            raise DesignError(key, f"a bare number needs units, write e.g. \"{shown} {eg}\"")
         try:
             value = float(text)
         except OverflowError:
@@ -262,10 +264,10 @@ def parse_quantity(text: Any, unit: str, key: str) -> float:
         want = ureg.Unit(unit)
         if units.dimensionality != want.dimensionality:
             if units.dimensionless:
-                raise DesignError(key, f"a bare number needs units, write e.g. \"{number:g} {unit}\"")
+                raise DesignError(key, f"a bare number needs units, write e.g. \"{number:g} {eg}\"")
             raise DesignError(
                 key, f"wrong dimension: {_show(text)} is {units.dimensionality}, "
-                f"expected {want.dimensionality} (e.g. {unit})")
+                f"expected {want.dimensionality} (e.g. {eg})")
         if not math.isfinite(number):
             raise DesignError(key, f"must be finite, got {_show(text)}")
         try:

@@ -84,6 +84,7 @@ __all__ = [
     "square_of_decimal",
     "readme_table",
     "keys_help",
+    "shown_unit",
 ]
 
 #: Sections of a design file, in file order (``[design]`` holds only the name and description).
@@ -476,6 +477,20 @@ SWEEP_KEYS: dict[str, str] = {
     f"{k.section}.{n}": u for k in KEYS if k.kind == "quantity"
     for n, u in ((k.name, k.unit), *((a.name, a.unit) for a in k.aliases))
 }
+
+
+def shown_unit(key: str, unit: str) -> str:
+    """How a message writes ``unit`` for ``key`` (``section.name`` or ``name``): the key's file unit.
+
+    ``unit`` is returned unchanged unless it is the internal unit of ``key`` (or of its alias),
+    whose design-file unit (:data:`FILE_UNITS`, the same number) is then the one spelling shown:
+    ``shown_unit("controller.k_x", "nN/nm") == "N/m"``.
+    """
+    name = key.rsplit(".", 1)[-1]
+    return FILE_UNITS[name] if _INTERNAL.get(name) == unit else unit
+
+
+_INTERNAL: dict[str, str] = {**UNITS, **{a.name: a.unit for k in KEYS for a in k.aliases}}
 
 
 # --------------------------------------------------------------------------- documentation

@@ -41,11 +41,20 @@ def test_dataset_structure(small):
 def test_stationary_and_summary(small):
     st = small.stationary()
     assert st["window_s"] == [pytest.approx(0.1), pytest.approx(0.2)]
-    assert st["sigma_x_m"] == pytest.approx(1e-9 * st["sigma_x_nm"])
-    assert st["mean_error_m"] == pytest.approx(1e-9 * st["mean_error_nm"])
+    # one unit system (the simulator's nm, nm/s, s), each key naming its unit: no SI twin
+    units = {k: k.rsplit("_", 1)[-1] for k in st if k not in ("n_paths", "n_times", "v_meaning")}
+    assert set(units.values()) <= {"nm", "nm2", "s"}, units
+    assert not any(k.endswith(("_m", "_m_per_s")) for k in st)
+    t = small.ds.time.values
+    sel = t >= 0.1 - 1e-12
+    e = small.ds.x.values[:, sel] - small.ds.x_star.values[sel]  # independent numpy reference
+    assert st["mean_error_nm"] == pytest.approx(e.mean(), rel=1e-12)
+    assert st["sigma_x_nm"] == pytest.approx(np.sqrt(e.var(axis=0, ddof=1).mean()), rel=1e-12)
+    assert st["sigma_x_nm"] ** 2 == pytest.approx(st["var_x_nm2"], rel=1e-12)
     s = small.summary()
     json.dumps(s)
-    assert s["paths"] == 3 and s["status"] == {"ok": 3} and "sigma_x_m" in s["stationary"]
+    assert s["paths"] == 3 and s["status"] == {"ok": 3}
+    assert s["stationary"] == {k: st[k] for k in s["stationary"]}
     with pytest.raises(ValueError):
         small.stationary((5.0, 6.0))
 

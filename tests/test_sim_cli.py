@@ -17,7 +17,7 @@ def test_simulate_json_and_netcdf(tmp_path, capsys):
     assert s["paths"] == 3 and s["status"] == {"ok": 3}
     st = s["stationary"]
     assert st["window_s"] == [pytest.approx(0.1), pytest.approx(0.2)]
-    for key in ("mean_error_m", "sigma_x_m", "mean_error_se_m", "sigma_x_se_m"):
+    for key in ("mean_error_nm", "sigma_x_nm", "mean_error_se_nm", "sigma_x_se_nm"):
         assert isinstance(st[key], float)
     assert s["wall_time_s"] > 0 and s["loop_roots_max"] > 1
     res = SimResult.from_netcdf(out)

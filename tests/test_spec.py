@@ -122,7 +122,7 @@ def test_validate_judges_the_spec_in_nm_with_the_prediction_beside():
     c = res.check["sigma_x"]
     assert not c.passed and c.shown[2] == "nm" and c.rhs == pytest.approx(1e-15)
     run = res.runs[0]["stationary"]
-    assert c.lhs == pytest.approx(run["sigma_x_m"] + Z95 * run["sigma_x_se_m"], rel=1e-9)
+    assert c.lhs == pytest.approx((run["sigma_x_nm"] + Z95 * run["sigma_x_se_nm"]) * 1e-9, rel=1e-9)
     assert "linear prediction: sampled loop (kalman)" in c.description
     assert res.prediction is not None and res.prediction.sigma_x_sampled > 0
     assert "corner" not in res.summary_line() and not res.robust

@@ -106,7 +106,7 @@ def test_design_failures_are_recorded_not_retried(tmp_path):
               seed=0, store=tmp_path / "cells", progress=False)
     r = sweep(PN, **kw)
     fail = r.ds["failure"].values
-    assert fail[0] == "controller.k_x: must be >= 0, got -1 nN/nm" and fail[1] == ""
+    assert fail[0] == "controller.k_x: must be >= 0, got -1 N/m" and fail[1] == ""
     assert fail[2].startswith("0 of 4 paths reached t_end (diverged 4)")
     assert int(r.ds.paths.sel(status="diverged")[2]) == 4 and np.isnan(r.ds.sigma_x.values[2])
     assert r.n_failed == 2 and r.cells_run == 2
@@ -139,7 +139,7 @@ def test_netcdf_dims_units_attrs_round_trip(reference, tmp_path):
     xr.testing.assert_identical(back.ds, reference.ds)
     ds = back.ds
     assert dict(ds.sizes) == {"controller.k_I": 3, "controller.k_x": 3, "status": len(REASONS)}
-    assert ds["controller.k_x"].attrs["units"] == "nN/nm" and ds["controller.k_x"].attrs["spacing"] == "log"
+    assert ds["controller.k_x"].attrs["units"] == "N/m" and ds["controller.k_x"].attrs["spacing"] == "log"
     for name, unit in (("mean_error", "nm"), ("mean_error_se", "nm"), ("sigma_x", "nm"),
                        ("sigma_x_se", "nm"), ("stick_slip_index", "1"), ("wall_time", "s")):
         assert ds[name].attrs["units"] == unit

@@ -165,8 +165,8 @@ def run(args: argparse.Namespace) -> int:
                   "--dt: a finer --dt raises the limit; docs/simulator.md, Limits)")
         if "error" not in st:
             print(f"stationary {st['window_s'][0]:g}-{st['window_s'][1]:g} s: mean error "
-                  f"{st['mean_error_m'] * 1e9:.4g} nm (se {st['mean_error_se_m'] * 1e9:.2g} nm), "
-                  f"sigma_x {st['sigma_x_m'] * 1e9:.4g} nm")
+                  f"{st['mean_error_nm']:.4g} nm (se {st['mean_error_se_nm']:.2g} nm), "
+                  f"sigma_x {st['sigma_x_nm']:.4g} nm")
         else:
             print(f"stationary statistics unavailable: {st['error']}")
         if args.output:

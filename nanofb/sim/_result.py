@@ -205,10 +205,11 @@ class SimResult:
         Returns
         -------
         dict
-            ``window_s``, ``n_paths``, ``n_times``, ``mean_error_nm`` / ``_m``,
-            ``mean_error_se_nm``, ``sigma_x_nm`` / ``_m``, ``sigma_x_se_nm``,
-            ``sigma_v_nm_per_s`` / ``_m_per_s``, ``mean_velocity_nm_per_s`` / ``_m_per_s``
-            and ``v_meaning``.
+            In one unit system, the simulator's (nm, nm/s, s; each key names its unit):
+            ``window_s``, ``n_paths``, ``n_times``, ``mean_error_nm``,
+            ``mean_error_se_nm``, ``var_x_nm2``, ``var_x_se_nm2``, ``sigma_x_nm``,
+            ``sigma_x_se_nm``, ``sigma_v_nm_per_s``, ``mean_velocity_nm_per_s`` and
+            ``v_meaning``.
 
         Raises
         ------
@@ -244,22 +245,23 @@ class SimResult:
             "n_paths": P,
             "n_times": int(sel.sum()),
             "mean_error_nm": mean_err,
-            "mean_error_m": mean_err * 1e-9,
             "mean_error_se_nm": se_mean,
             "var_x_nm2": var_x,
             "var_x_se_nm2": se_var,
             "sigma_x_nm": sig_x,
-            "sigma_x_m": sig_x * 1e-9,
             "sigma_x_se_nm": se_var / (2 * sig_x) if sig_x > 0 else 0.0,
             "sigma_v_nm_per_s": sig_v,
-            "sigma_v_m_per_s": sig_v * 1e-9,
             "mean_velocity_nm_per_s": mv,
-            "mean_velocity_m_per_s": mv * 1e-9,
             "v_meaning": self.ds.attrs["v_meaning"],
         }
 
     def summary(self, window: tuple[float, float] | None = None) -> dict[str, Any]:
-        """One JSON-ready dict: run settings, status counts, stationary statistics, wall time."""
+        """One JSON-ready dict: run settings, status counts, stationary statistics, wall time.
+
+        The ``stationary`` entry holds the keys ``window_s``, ``n_paths``, ``mean_error_nm``,
+        ``mean_error_se_nm``, ``sigma_x_nm`` and ``sigma_x_se_nm`` of :meth:`stationary` (the same
+        unit system), or ``error`` when too few paths survived.
+        """
         a = self.ds.attrs
         out = {
             "design": a["design"], "controller": a["controller"], "model": a["model"],
@@ -278,11 +280,8 @@ class SimResult:
         except ValueError as exc:
             out["stationary"] = {"error": str(exc)}
         else:
-            out["stationary"] = {
-                "window_s": st["window_s"], "n_paths": st["n_paths"],
-                "mean_error_m": st["mean_error_m"], "mean_error_se_m": st["mean_error_se_nm"] * 1e-9,
-                "sigma_x_m": st["sigma_x_m"], "sigma_x_se_m": st["sigma_x_se_nm"] * 1e-9,
-            }
+            keys = ("window_s", "n_paths", "mean_error_nm", "mean_error_se_nm", "sigma_x_nm", "sigma_x_se_nm")
+            out["stationary"] = {k: st[k] for k in keys}
         return out
 
     # ------------------------------------------------------------ output

@@ -1,8 +1,14 @@
-"""Sweep axes: a design-file key and its grid values, in the key's internal unit."""
+"""Sweep axes: a design-file key and its grid values, in the key's internal unit.
+
+The internal unit and the design-file unit (:data:`nanofb._schema.FILE_UNITS`: ``N/m`` for
+``k_x``, ``N/(m*s)`` for ``k_I``) carry the same number, so an axis is labelled, tabulated and
+written in the design-file unit, one spelling per unit, with no conversion.
+"""
 
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -12,7 +18,7 @@ from .. import _schema
 from .._inputs import parse_axis as read_axis
 from .._params import Design, DesignError, Uncertainty
 
-__all__ = ["SweepAxis", "parse_axis", "with_value", "key_unit", "SWEEP_KEYS"]
+__all__ = ["SweepAxis", "parse_axis", "with_value", "key_unit", "file_unit", "cf_units", "SWEEP_KEYS"]
 
 #: Every key a sweep may vary (``section.name``, as in design files), with its internal unit: the
 #: quantities of :mod:`nanofb._schema` and their aliases (a choice or boolean is no axis).
@@ -26,6 +32,28 @@ def key_unit(key: str) -> str:
         known = [k for k in SWEEP_KEYS if k.startswith(sec + ".")] or list(SWEEP_KEYS)
         raise DesignError(key, f"unknown design key; accepted: {', '.join(known)}")
     return SWEEP_KEYS[key]
+
+
+def file_unit(key: str) -> str:
+    """Design-file unit of a sweep key (:data:`nanofb._schema.FILE_UNITS`): the same number as internal."""
+    key_unit(key)
+    return _schema.FILE_UNITS[key.split(".", 1)[1]]
+
+
+#: A power that is not an integer (``s**0.5``, ``Hz**0.5``): UDUNITS-2 has none (it reads
+#: ``s**0.5`` as ``s**0 . 5`` = 5).
+_FRACTIONAL_POWER = re.compile(r"(\*\*|\^)\s*-?\d*\.")
+
+
+def cf_units(unit: str) -> str | None:
+    """``unit`` as a netCDF ``units`` attribute, or ``None`` where UDUNITS-2 cannot write it.
+
+    The design-file spellings (``N/m``, ``N/(m*s)``, ``nN**2*s``, ``1/s``, ``rad``, ``1``) are
+    UDUNITS-2 syntax as they stand; a fractional power (the noise amplitudes ``nN*s**0.5``,
+    ``nN/Hz**0.5``) is not expressible in UDUNITS-2, and such an axis gets no ``units`` attribute
+    (its unit stays in ``design_file_unit``) rather than one that parses to a wrong unit.
+    """
+    return None if _FRACTIONAL_POWER.search(unit) else unit
 
 
 def _field(key: str) -> tuple[str, str]:
@@ -45,8 +73,8 @@ class SweepAxis:
         A design-file key ``section.name`` (:data:`SWEEP_KEYS`: any key ``nanofb check`` accepts,
         e.g. ``controller.k_x``, ``controller.Ts``, ``plant.D_xi``, ``plant.F_f2``).
     values : sequence of float
-        Strictly increasing values in the key's internal unit (the README's design-file table:
-        nm, nN, s, kg; e.g. ``nN/nm`` = N/m for ``k_x``).
+        Strictly increasing values in the key's internal unit, which is the same number as its
+        design-file unit (the README's design-file table: N/m for ``k_x``, N/(m*s) for ``k_I``).
     log : bool
         Geometric spacing (only how the axis is drawn and recorded; the values are as given).
     """
@@ -97,7 +125,12 @@ class SweepAxis:
 
     @property
     def unit(self) -> str:
-        """Internal unit of the values."""
+        """Unit of the values as the design file writes it (``N/m`` for ``k_x``; same number as internal)."""
+        return file_unit(self.key)
+
+    @property
+    def internal_unit(self) -> str:
+        """Internal unit of the values (``nN/nm`` for ``k_x``)."""
         return SWEEP_KEYS[self.key]
 
     @property

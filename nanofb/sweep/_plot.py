@@ -78,7 +78,8 @@ def _edges(v: np.ndarray, log: bool) -> np.ndarray:
 
 
 def _label(result: Any, name: str) -> str:
-    unit = result.ds[name].attrs.get("units", "")
+    attrs = result.ds[name].attrs
+    unit = attrs.get("design_file_unit", attrs.get("units", ""))
     return f"{name} [{unit}]" if unit and unit != "1" else name
 
 

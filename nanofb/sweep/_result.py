@@ -14,7 +14,7 @@ from .._design_file import loads_design
 from .._io import atomic_path
 from .._params import Design
 from ..sim import NETCDF_ENGINE, REASONS
-from ._axes import SweepAxis
+from ._axes import SweepAxis, cf_units
 from ._cells import METRICS, STICK_SLIP_FLAGS
 from ._plot import plot_sweep
 
@@ -47,8 +47,14 @@ def sweep_dataset(axes: tuple[SweepAxis, ...], records: dict[int, dict[str, Any]
                        {"long_name": "why the cell has no statistics (design reason); empty when none"})
     coords: dict[str, Any] = {"status": ("status", np.array(_STATUSES), {"long_name": "path status"})}
     for a in axes:
-        coords[a.key] = (a.key, np.array(a.values), {"units": a.unit, "long_name": f"swept {a.key}",
-                                                     "spacing": "log" if a.log else "linear"})
+        meta = {"long_name": f"swept {a.key}", "design_file_unit": a.unit,
+                "spacing": "log" if a.log else "linear"}
+        cf = cf_units(a.unit)
+        if cf is not None:
+            meta["units"] = cf
+        else:
+            meta["comment"] = f"no units attribute: UDUNITS-2 has no fractional power ({a.unit})"
+        coords[a.key] = (a.key, np.array(a.values), meta)
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
@@ -61,7 +67,9 @@ class SweepResult:
         Dims: the swept keys (``(y_key, x_key)``, or ``(x_key,)``) and ``status``. Variables, each with
         its ``units``: ``mean_error``, ``mean_error_se``, ``sigma_x``, ``sigma_x_se`` [nm],
         ``stick_slip_index``, ``stick_slip_noise_floor`` [1], ``stick_slip`` (flags), ``paths``
-        (paths per status), ``wall_time`` [s], ``failure`` (text). Attributes: the base design as
+        (paths per status), ``wall_time`` [s], ``failure`` (text). Each swept key's coordinate holds
+        its values in its design-file unit (attribute ``design_file_unit``, e.g. ``N/m``; the same
+        spelling in ``units`` where UDUNITS-2 can write it). Attributes: the base design as
         TOML (``design_toml``), ``nanofb_version``, the settings and their ``fingerprint``.
     cells_run, cells_reused : int
         Cells computed by this call, and taken from the store of an earlier one.
@@ -102,7 +110,7 @@ class SweepResult:
         return {
             "design": a["design_name"], "controller": a["controller"], "paths": int(a["n_paths"]),
             "t_end_s": float(a["t_end"]), "seed": int(a["seed"]),
-            "axes": [{"key": k, "unit": self.ds[k].attrs["units"], "n": int(self.ds.sizes[k]),
+            "axes": [{"key": k, "unit": self.ds[k].attrs["design_file_unit"], "n": int(self.ds.sizes[k]),
                       "min": float(self.ds[k].min()), "max": float(self.ds[k].max()),
                       "log": self.ds[k].attrs["spacing"] == "log"} for k in self.keys],
             "cells": int(fails.size), "cells_run": self.cells_run, "cells_reused": self.cells_reused,

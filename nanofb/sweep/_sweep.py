@@ -255,7 +255,8 @@ def sweep(
              "simulate_options": json.dumps(settings["options"], sort_keys=True),
              "stick_slip_threshold": STICK_SLIP_THRESHOLD,
              "seeding": "every cell uses the same seed (common random numbers)",
-             "units_system": "nm, nN, s, kg (1 nN = 1 kg nm/s^2); swept keys in the units of their 'units'",
+             "units_system": "nm, nN, s, kg (1 nN = 1 kg nm/s^2); swept keys in their 'design_file_unit' "
+                             "(the same number)",
              "cost": json.dumps(plan_cost(cells, int(n_paths), float(t_end), options))}
     ds = sweep_dataset(axes, records, attrs)
     return SweepResult(ds, cells_run=len(todo), cells_reused=reused, wall_time_s=wall)
