@@ -80,8 +80,9 @@ EXCLUDED = {
     "nanofb reproduce": "225 s (README); `reproduce --quick` runs in tests/test_report_e2e.py",
     "nanofb design examples/paper-uncertain.toml": "a 40 s gain search with no shorter form; "
                                                     "tests/test_design_validate.py runs it on the preset",
-    "nanofb design preset:weak-noise-quiet --validate": "minutes of validation runs; the CI block above checks "
-                                                        "the file it wrote, examples/weak-noise-quiet-design.toml",
+    "nanofb design preset:weak-noise-quiet --validate": (
+        "minutes of validation runs; the CI block above checks the file it wrote, "
+        "examples/weak-noise-quiet-design.toml"),
     "nanofb validate examples/weak-noise-quiet-design.toml": "90 s of validation runs; "
                                                               "tests/test_spec.py validates a short run",
 }
