@@ -26,11 +26,12 @@ Q_ = pint.UnitRegistry().Quantity
 FEEDBACK = PRESETS["paper-feedback"]
 UNCERTAIN = PRESETS["paper-uncertain"]
 PUBLIC = ("nanofb", "nanofb.analysis", "nanofb.check", "nanofb.sim", "nanofb.tuning", "nanofb.validate",
-          "nanofb.report")
+          "nanofb.report", "nanofb.design")
 
 
 def _builders():
-    from nanofb import analysis, sim, tuning, validate
+    from nanofb import analysis, design, sim, tuning, validate
+    from nanofb._params import Spec
 
     bounds = {"k_x": (0.0, 3000.0), "k_I": (1e-3, 1e10)}
     return {
@@ -51,6 +52,9 @@ def _builders():
             PRESETS["weak-noise-fast"], estimator="direct", k_x=np.geomspace(1.0, 3e4, 5),
             k_I=np.geomspace(1e-2, 1e14, 5), n_phases=2, refine=False),
         "PaperLoopPrediction": lambda: validate.paper_estimator_bias(FEEDBACK),
+        "Tradeoff": lambda: design.tradeoff(  # 6 candidates: k_x = 10 N/m, Ts from 10 us
+            replace(PRESETS["weak-noise-quiet"], spec=Spec(k_x_min=10.0, k_x_max=10.0, Ts_min=1e-5)),
+            "D_eta", values=[1e-12, 1e-10], estimators=("kalman",), feedforward=(True,)),
     }
 
 

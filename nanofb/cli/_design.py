@@ -9,6 +9,11 @@ whole multiple of. Exit status: 0 every adjustable condition passes, 1 some cann
 
 With ``--validate``: :func:`nanofb.design.design_validate` (docs/design.md). Exit 0 validated, 1 not
 (the best candidate is written marked NOT validated, with the limits), 2 unusable input.
+
+``--tradeoff OUT.png [--tradeoff-quantity NAME]`` (with either, or alone without ``-o``: analysis
+only): :func:`nanofb.design.tradeoff` of the input design, the simulated design marked; the plot and
+its table beside it (``OUT.csv``, ``OUT.json``), written atomically; the exit status is the search's
+(0 alone).
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import math
 import sys
 import time
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 from .. import _schema
@@ -27,10 +33,14 @@ from .._inputs import GAIN_AXES, InputError, parse_bounds, parse_margin, parse_t
 from .._params import Design, DesignError
 from .._quantity import parse_quantity
 from ..analysis import OBJECTIVES, design_gains
-from . import UsageError, check_figure_output, check_output
+from . import UsageError, check_figure_output, check_output, write_output
 from ._validate import open_scheduler
 
 __all__ = ["register", "run"]
+
+#: Names of ``--tradeoff-quantity`` (``nanofb.design.QUANTITIES``, tested equal): the design layer
+#: loads numba, which ``nanofb --help`` must not wait for.
+TRADEOFF_QUANTITIES = ("D_eta", "force_noise_asd", "D_xi", "temperature", "Dk_c", "Ts")
 
 _GAINS_TEXT = ", ".join(f"{'optionally ' if k == 'T' else ''}{k} [{_schema.FILE_UNITS[k]}]"
                         for k in _schema.REGION_AXES)
@@ -73,15 +83,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")
     p.add_argument("--plot", default=None, metavar="FILE", help="also write a bar chart of the margins")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--tradeoff", default=None, metavar="OUT.png",
+                   help="also write the trade-off plot (nanofb.design.tradeoff: best predicted sigma_x and "
+                   "stick-slip index per estimator and feed-forward against --tradeoff-quantity, analysis "
+                   "only) and its table beside it (OUT.csv, OUT.json); with --validate the simulated "
+                   "design is marked; without --validate and -o only the trade-off is computed")
+    p.add_argument("--tradeoff-quantity", default="D_eta", metavar="NAME",
+                   help="the limiting quantity of --tradeoff: " + ", ".join(TRADEOFF_QUANTITIES)
+                   + " (default D_eta; Dk_c is |Dk_c|/k_c; nanofb.design.QUANTITIES)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``nanofb design``; returns the exit status."""
+    paths = _tradeoff_paths(args.tradeoff, args.tradeoff_quantity)
     if args.validate:
-        return _run_validate(args)
+        return _run_validate(args, paths)
+    if args.output is None and paths:
+        return _run_tradeoff_only(args, paths)
     if args.output is None:
-        raise UsageError("--output: required (or give --validate)")
+        raise UsageError("--output: required (or give --validate or --tradeoff)")
     check_output(args.output, "--output")
     check_figure_output(args.plot, "--plot")
     design = resolve_design(args.design)
@@ -109,10 +130,13 @@ def run(args: argparse.Namespace) -> int:
             result.plot().savefig(args.plot)
         except (OSError, ValueError) as exc:
             raise UsageError(f"--plot: cannot write {args.plot!r} ({exc})") from None
+    info = _write_tradeoff(args, design, paths, None) if paths else None
     if args.json:
         out = result.to_dict()
         out["output"] = args.output
         out["edges"] = edges
+        if info is not None:
+            out["tradeoff"] = info
         sys.stdout.write(json.dumps(out, allow_nan=False) + "\n")
     else:
         print(f"gains: {gains}")
@@ -189,7 +213,63 @@ def consistent_Ts(design: Design) -> Design:
     return replace(design, controller=replace(c, Ts=step, T=float(f"{n * step:.12g}")))
 
 
-def _run_validate(args: argparse.Namespace) -> int:
+def _tradeoff_paths(path: str | None, quantity: str) -> tuple[str, ...]:
+    """Before any work: ``(OUT.png, OUT.csv, OUT.json)`` of ``--tradeoff`` checked, or ``()``."""
+    if path is None:
+        return ()
+    if quantity not in TRADEOFF_QUANTITIES:
+        raise UsageError(f"--tradeoff-quantity: unknown {quantity!r}; "
+                         f"known: {', '.join(TRADEOFF_QUANTITIES)}")
+    check_figure_output(path, "--tradeoff")
+    stem = str(Path(path).with_suffix("")) if Path(path).suffix else path
+    out = (path, stem + ".csv", stem + ".json")
+    for p in out[1:]:
+        check_output(p, "--tradeoff")
+    return out
+
+
+def _write_tradeoff(args: argparse.Namespace, design: Design, paths: tuple[str, ...],
+                    search: Any) -> dict[str, Any]:
+    """Compute the trade-off (reusing the search's screen), write plot, CSV and JSON; say where."""
+    from ..design import tradeoff  # the design layer imports the simulator (numba): only when asked for
+
+    quiet = args.json or args.no_progress
+    if not quiet:
+        print(f"design: trade-off against {args.tradeoff_quantity} ...", file=sys.stderr, flush=True)
+    preds = search.limits.predictions if search is not None else None
+    try:
+        res = tradeoff(design, args.tradeoff_quantity, validated=search, predictions=preds or None)
+    except InputError as exc:
+        raise UsageError(f"--tradeoff: {exc}") from None
+    import matplotlib  # only when a plot is asked for: matplotlib is slow to import
+
+    matplotlib.use("Agg")
+    png, csv, js = paths
+    try:
+        res.plot().savefig(png)
+    except (OSError, ValueError) as exc:
+        raise UsageError(f"--tradeoff: cannot write {png!r} ({exc})") from None
+    write_output(csv, res.to_csv(), "--tradeoff")
+    write_output(js, json.dumps(res.to_dict(), allow_nan=False, default=_json_default) + "\n", "--tradeoff")
+    if not args.json:
+        print(res.table())
+        print(f"trade-off written to {png}, {csv}, {js} ({res.seconds:.1f} s)")
+    return {"plot": png, "csv": csv, "json": js, "quantity": res.quantity, "seconds": res.seconds}
+
+
+def _json_default(value: Any) -> Any:
+    return None if isinstance(value, float) else str(value)
+
+
+def _run_tradeoff_only(args: argparse.Namespace, paths: tuple[str, ...]) -> int:
+    """``nanofb design DESIGN --tradeoff OUT.png`` without ``--validate`` or ``-o``: analysis only."""
+    info = _write_tradeoff(args, resolve_design(args.design), paths, None)
+    if args.json:
+        sys.stdout.write(json.dumps({"tradeoff": info}, allow_nan=False) + "\n")
+    return 0
+
+
+def _run_validate(args: argparse.Namespace, paths: tuple[str, ...] = ()) -> int:
     """``nanofb design --validate``."""
     from ..design import design_validate  # the simulator (numba): kept out of `nanofb --help`
 
@@ -208,11 +288,14 @@ def _run_validate(args: argparse.Namespace) -> int:
         dump_design(res.design, out, comment=comment)
     except OSError as exc:
         raise UsageError(f"--output: cannot write {out!r} ({exc.strerror or exc})") from None
+    if not args.json:
+        print(res.header())
+        print(f"design written to {out} ({wall:.0f} s)")
+    info = _write_tradeoff(args, design, paths, res) if paths else None
     if args.json:
         doc = json.loads(res.to_json())
         doc.update(output=out, wall_s=wall)
+        if info is not None:
+            doc["tradeoff"] = info
         sys.stdout.write(json.dumps(doc, allow_nan=False) + "\n")
-    else:
-        print(res.header())
-        print(f"design written to {out} ({wall:.0f} s)")
     return 0 if res.validated else 1

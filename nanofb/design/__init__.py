@@ -4,6 +4,8 @@
   items the sampled/continuous linear analysis predicts to fail, and which plant property
   (``D_xi``, ``D_eta``, the uncertainty box) or hardware limit (``Ts_min``, a gain bound) limits
   each, with the value needed (:class:`LimitReport`).
+* :func:`tradeoff` (analysis only): the best predicted ``sigma_x`` and stick-slip index per estimator
+  and feed-forward choice against one limiting quantity (:class:`Tradeoff`, with ``.plot()``).
 * :func:`design_validate`: the screen, then nonlinear simulations of the best candidates with
   several seeds until one meets the spec with the stated confidence (:class:`DesignSearch`).
 
@@ -13,11 +15,18 @@ See docs/design.md.
 from ._limits import Limit as Limit
 from ._limits import LimitReport as LimitReport
 from ._limits import spec_limits as spec_limits
+from ._screen import SCREEN_ESTIMATORS as SCREEN_ESTIMATORS
 from ._screen import Candidate as Candidate
 from ._screen import Prediction as Prediction
 from ._screen import SearchBox as SearchBox
 from ._search import DesignSearch as DesignSearch
 from ._search import design_validate as design_validate
+from ._tradeoff import QUANTITIES as QUANTITIES
+from ._tradeoff import Tradeoff as Tradeoff
+from ._tradeoff import TradeoffPoint as TradeoffPoint
+from ._tradeoff import ValidatedPoint as ValidatedPoint
+from ._tradeoff import tradeoff as tradeoff
 
-__all__ = ["Candidate", "DesignSearch", "design_validate", "Limit", "LimitReport", "Prediction", "SearchBox",
-           "spec_limits"]
+__all__ = ["Candidate", "DesignSearch", "design_validate", "Limit", "LimitReport", "Prediction", "QUANTITIES",
+           "SCREEN_ESTIMATORS", "SearchBox", "spec_limits", "Tradeoff", "TradeoffPoint", "ValidatedPoint",
+           "tradeoff"]

@@ -9,3 +9,4 @@ from ._region_plot import axis_label as axis_label
 from ._region_plot import plot_region as plot_region
 from ._sampled_loop import plot_sampled_loop as plot_sampled_loop  # noqa: E402
 from ._sampled_loop import plot_sampled_region as plot_sampled_region  # noqa: E402
+from ._tradeoff import plot_tradeoff as plot_tradeoff  # noqa: E402
