@@ -111,7 +111,10 @@ class TradeoffPoint:
 
 @dataclass(frozen=True)
 class ValidatedPoint:
-    """A simulated design: the quantity's value, measured ``sigma_x`` upper bound [nm] and index."""
+    """A simulated design: the quantity's value, measured ``sigma_x`` upper bound [nm] and index.
+
+    ``predicted_sigma_x``: the validation's sampled-loop (``dlyap``) prediction [nm], ``nan`` if none.
+    """
 
     estimator: str
     feedforward: bool
@@ -119,6 +122,7 @@ class ValidatedPoint:
     sigma_x: float
     slip_index: float
     validated: bool
+    predicted_sigma_x: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -184,7 +188,9 @@ class Tradeoff:
         return {"design": self.design, "quantity": self.quantity, "unit": self.unit,
                 "own_value": self.own_value, "values": list(self.values),
                 "sigma_x_max_nm": self.sigma_x_max, "stick_slip_threshold": self.stick_slip_threshold,
-                "rows": self.rows(), "validated": [vars(v).copy() for v in self.validated],
+                "rows": self.rows(),
+                "validated": [{k: (None if isinstance(x, float) and not math.isfinite(x) else x)
+                               for k, x in vars(v).items()} for v in self.validated],
                 "seconds": self.seconds}
 
     def to_csv(self) -> str:
@@ -209,7 +215,8 @@ class Tradeoff:
             lines.append(f"{p.value:12.4g}  {p.estimator:9s} {'on' if p.feedforward else 'off':3s} "
                          f"{p.sigma_x:10.3g} {p.score:7.3g} {p.worst or '-':14s} {p.slip_index:8.3g}  {cand}")
         lines += [f"simulated: {v.estimator}, ff {'on' if v.feedforward else 'off'}, {self.quantity} = "
-                  f"{v.value:.4g}: sigma_x <= {v.sigma_x:.3g} nm, index {v.slip_index:.3g} "
+                  f"{v.value:.4g}: sigma_x <= {v.sigma_x:.3g} nm (predicted {v.predicted_sigma_x:.3g} nm), "
+                  f"index {v.slip_index:.3g} "
                   f"({'VALIDATED' if v.validated else 'NOT validated'})" for v in self.validated]
         return "\n".join(lines)
 
@@ -308,8 +315,10 @@ def _validated(items: Any, name: str) -> tuple[ValidatedPoint, ...]:
         sig = conds["sigma_x"].lhs * 1e9 if "sigma_x" in conds else math.nan  # upper bound, m -> nm
         idx = conds["no_stick_slip"].lhs if "no_stick_slip" in conds else math.nan
         c = s.design.controller
+        pred = getattr(s.validation, "prediction", None)
+        pred = math.nan if pred is None or pred.sigma_x_sampled is None else float(pred.sigma_x_sampled)
         out.append(ValidatedPoint(c.estimator, c.feedforward, QUANTITIES[name].own(s.design), float(sig),
-                                  float(idx), bool(s.validated)))
+                                  float(idx), bool(s.validated), pred))
     return tuple(out)
 
 
