@@ -11,6 +11,7 @@ import math
 from dataclasses import replace
 
 import matplotlib
+import pint
 import pytest
 
 from nanofb import PRESETS, DesignError
@@ -112,6 +113,9 @@ def test_bad_quantity_is_one_line(design):
     assert str(exc.value).startswith("quantity: unknown 'D_zeta'") and "\n" not in str(exc.value)
     with pytest.raises(DesignError, match="values: need finite"):
         tradeoff(design, "D_eta", values=[-1.0])
+    Q_ = pint.UnitRegistry().Quantity
+    with pytest.raises(DesignError, match="values: wrong dimension"):
+        tradeoff(design, "D_eta", values=[Q_(1.0, "K")])
     assert set(TRADEOFF_QUANTITIES) == set(QUANTITIES)  # the CLI's list (no numba at --help) is the library's
 
 

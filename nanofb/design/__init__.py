@@ -21,11 +21,11 @@ from ._screen import Prediction as Prediction
 from ._screen import SearchBox as SearchBox
 from ._search import DesignSearch as DesignSearch
 from ._search import design_validate as design_validate
-from ._tradeoff import QUANTITIES as QUANTITIES
-from ._tradeoff import Tradeoff as Tradeoff
-from ._tradeoff import TradeoffPoint as TradeoffPoint
-from ._tradeoff import ValidatedPoint as ValidatedPoint
 from ._tradeoff import tradeoff as tradeoff
+from ._tradeoff_result import QUANTITIES as QUANTITIES
+from ._tradeoff_result import Tradeoff as Tradeoff
+from ._tradeoff_result import TradeoffPoint as TradeoffPoint
+from ._tradeoff_result import ValidatedPoint as ValidatedPoint
 
 __all__ = ["Candidate", "DesignSearch", "design_validate", "Limit", "LimitReport", "Prediction", "QUANTITIES",
            "SCREEN_ESTIMATORS", "SearchBox", "spec_limits", "Tradeoff", "TradeoffPoint", "ValidatedPoint",
