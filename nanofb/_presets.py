@@ -17,6 +17,25 @@ Where the paper is silent nanofb chooses, and says so here:
   (``omega_0 = 1.41e5 rad/s``), ``T = 300 K`` and ``Q = 6e4`` (a cantilever in ultra-high
   vacuum), is 0.98e-12 nN**2 s: the floor of a force measurement whose detector adds less. At
   the presets' D_eta = 1e-4 no causal estimator meets the default spec (``nanofb.design.spec_limits``).
+* ``room-temperature`` (not from the paper): an AFM at 300 K dragging a tip over NaCl(001), with
+  the calibration errors a real instrument has. Sources and choices:
+
+  - ``a = 0.5 nm``, effective lateral stiffness ``k_c = 1 N/m`` and a Tomlinson parameter
+    ``eta = 2 pi F_f2/(a k_c) = 3.8`` (``F_f2 = 0.3 nN``): the regime of atomic stick-slip on
+    NaCl(001) in ultra-high vacuum, where the load tunes eta between about 1 and 5 (Socoliuc,
+    Bennewitz, Gnecco, Meyer, Phys. Rev. Lett. 92, 134301 (2004));
+  - mean friction ``F_f0 + F_f1 ln(v/v_1)`` growing logarithmically with velocity (Gnecco et al.,
+    Phys. Rev. Lett. 84, 1172 (2000), NaCl(001)); the values ``F_f0 = 0.5 nN``, ``F_f1 = 0.05 nN``
+    at ``v_1 = 10 nm/s`` are nanofb's choice of that order, not a fit;
+  - ``v* = 50 nm/s``, within the 1 nm/s to 1 um/s of those experiments;
+  - ``temperature = "300 K"`` with ``friction = "linear"``: ``D_xi = 2 k_B T F_f1/v*`` (docs/design.md);
+  - a sensor noise of ``100 fm/Hz**0.5`` of deflection (``D_eta = (k_c ASD)**2/2 = 5e-9 nN**2 s``),
+    a good commercial optical-lever floor (low-noise designs reach 17 fm/Hz**0.5: Fukuma et al.,
+    Rev. Sci. Instrum. 76, 053704 (2005));
+  - ``m = 1e-11 kg``: nanofb's choice (the effective mass of a Prandtl-Tomlinson tip is a fit
+    parameter; the overdamped loop here makes the results insensitive to it);
+  - the box: ``k_c`` known to 5 % (thermal-noise and Sader calibrations, lateral ones no better),
+    the lattice constant to 1 % (piezo calibration), the friction parameters to 10 %.
 * The controller sample period ``Ts`` is not given (the analysis is in continuous
   time): ``T/100`` = 1 ms, except ``weak-noise-fast`` (``T/2000``).
 * The open-loop sets carry the feedback gains of ``System parameters2`` so that
@@ -30,7 +49,7 @@ import math
 from dataclasses import asdict, replace
 
 from . import _schema
-from ._params import ControllerParams, Design, DesignError, Motion, Plant, Uncertainty
+from ._params import ControllerParams, Design, DesignError, Motion, Plant, Spec, Uncertainty
 
 __all__ = ["PRESETS", "PRESET_NOTES", "preset", "example_toml", "FILE_UNITS"]
 
@@ -82,6 +101,22 @@ PRESETS["weak-noise-quiet"] = replace(
     name="weak-noise-quiet",
 )
 
+# A room-temperature instrument (not from the paper; sources in the module docstring and README).
+_ROOM = {"k_c": 1.0, "F_f1": 0.05, "v_star": 50.0}
+_ROOM_PLANT = Plant(k_c=_ROOM["k_c"], m=1e-11, F_f0=0.5, F_f1=_ROOM["F_f1"], F_f2=0.3, v_1=10.0, a=0.5,
+                    D_xi=_schema.TEMPERATURE.to_base(300.0, _ROOM),  # 300 K by fluctuation-dissipation
+                    D_eta=_schema.SENSOR_ASD[1].to_base(1e-4, _ROOM),  # 100 fm/Hz**0.5 of deflection
+                    friction="linear", temperature=300.0)
+PRESETS["room-temperature"] = Design(
+    _ROOM_PLANT,
+    Motion(v_star=_ROOM["v_star"]),
+    ControllerParams(k_x=10.0, k_I=200.0, T=0.01, gamma_ft=1.0, Ts=1e-5, estimator="direct",
+                     feedforward=False),
+    uncertainty=Uncertainty(Dk_c=0.05, DF_f0=0.05, DF_f1=0.005, DF_f2=0.03, Da=0.005),
+    spec=Spec(),
+    name="room-temperature",
+)
+
 
 def preset(name: str) -> Design:
     """Return a preset design by name (see :data:`PRESETS`); the one lookup of a preset name.
@@ -109,6 +144,9 @@ PRESET_NOTES: dict[str, str] = {
     "weak-noise-quiet": "weak-noise with only D_eta lowered to 1e-12 nN**2*s (1 fN/sqrt(Hz)), the thermal "
                         "force noise 2 k_B T m omega_0/Q of this cantilever (1 N/m, 5e-11 kg) at 300 K and "
                         "Q = 6e4 in ultra-high vacuum: the floor of a lateral-force measurement",
+    "room-temperature": "an AFM at 300 K on NaCl(001) (a = 0.5 nm, k_c = 1 N/m, eta = 3.8), friction linear "
+                        "about v* = 50 nm/s, a 100 fm/Hz**0.5 deflection sensor, k_c known to 5 %, the "
+                        "lattice to 1 %, friction to 10 % (sources: nanofb/_presets.py)",
 }
 
 #: The unit each key is written in by :func:`example_toml` (the README's design-file units; a view
