@@ -175,6 +175,9 @@ def as_internal(value: Any, unit: str, key: str) -> Any:
     """
     if not is_quantity(value):
         return value
+    if unit == "dB" and value.units != value._REGISTRY.Unit("dB"):
+        # pint's dB is a power level (10 log10): a ratio or another level would convert silently wrong
+        raise DesignError(key, f"give a level in dB (20 log10 of an amplitude ratio), got {value:~}")
     try:
         converted = value.to(unit)
     except Exception:  # pint.DimensionalityError (pint is not imported in this layer)
@@ -211,6 +214,9 @@ def _check(obj: Any, section: str) -> None:
             raise DesignError(key, f"must be >= 0, got {value:g} {UNITS[f.name]}")
         object.__setattr__(obj, f.name, float(value))
 
+
+#: The sampled-loop margins a ``[spec]`` may require (``<name>_min``; docs/conditions.md#sampled-margins).
+MARGIN_NAMES: tuple[str, ...] = ("gain_margin", "phase_margin", "disk_margin")
 
 #: Friction laws a design may name (``[plant] friction``; the simulator's ``FRICTION_LAWS``).
 FRICTION_CHOICES: tuple[str, ...] = _schema.key("friction").choices
@@ -435,6 +441,15 @@ class Spec:
     robust : bool or None
         The spec must hold over the ``[uncertainty]`` box (nominal, corners, seeded samples);
         default: true when the design has an uncertainty section.
+    gain_margin_min : float or None
+        Smallest gain margin [dB, 20 log10 of the amplitude factor] of the sampled loop broken at
+        the plant input, worst over the frozen lattice phases (docs/conditions.md#sampled-margins);
+        default not judged.
+    phase_margin_min : float or None
+        Smallest phase margin [deg] of the same loop; default not judged.
+    disk_margin_min : float or None
+        Smallest symmetric disk margin ``alpha = 1/max|S - 1/2|`` (a pure number, ``0 < alpha <= 2``
+        for a strictly proper loop) of the same loop; default not judged.
     """
 
     sigma_x_max: float | None = None
@@ -454,6 +469,9 @@ class Spec:
     gamma_ft_min: float | None = None
     gamma_ft_max: float | None = None
     robust: bool | None = None
+    gain_margin_min: float | None = None
+    phase_margin_min: float | None = None
+    disk_margin_min: float | None = None
 
     def __post_init__(self) -> None:
         _check(self, "spec")
@@ -484,6 +502,11 @@ class Spec:
         """Whether the spec must hold over the uncertainty box (default: the design has one)."""
         return design.uncertainty is not None if self.robust is None else bool(self.robust and
                                                                               design.uncertainty is not None)
+
+    def margin_limits(self) -> dict[str, float]:
+        """The sampled-loop margins required, by name (``gain_margin`` [dB], ``phase_margin`` [deg],
+        ``disk_margin`` [1]); only those the spec sets."""
+        return {name: v for name in MARGIN_NAMES if (v := getattr(self, f"{name}_min")) is not None}
 
     def bounds(self, name: str) -> tuple[float | None, float | None]:
         """``(min, max)`` of ``k_x``, ``k_I``, ``T`` or ``gamma_ft`` (``None``: unbounded)."""

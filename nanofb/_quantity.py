@@ -220,6 +220,31 @@ def parse_magnitude_unit(text: str) -> tuple[float, Any]:
         raise ValueError(f"bad units ({type(exc).__name__})") from None
 
 
+def _kind(units: Any) -> str:
+    """``level`` (a logarithmic unit: dB, Np), ``angle`` (rad, deg, turn) or ``ratio`` (1, percent)."""
+    q1, q2 = (float(_ureg().Quantity(n, units).to_root_units().magnitude) for n in (1.0, 2.0))
+    if not math.isclose(q2, 2.0 * q1, rel_tol=1e-12):
+        return "level"
+    return "angle" if _ureg().Quantity(1.0, units).to_root_units().units == _ureg().Unit("rad") else "ratio"
+
+
+def _same_kind(units: Any, want: Any, unit: str, key: str, text: Any) -> None:
+    """Refuse a dimensionless unit of another kind than the key's: pint converts them all into each
+    other (``"30"`` is 1719 deg, ``"6 dB"`` is the power ratio 3.98, ``"1 dB"`` is 72 deg).
+
+    A level converts to nothing else: pint's dB is a power level (10 log10), an amplitude margin in dB
+    is 20 log10 of its ratio. A key in ``rad`` keeps pint's radian = 1 and accepts a plain number.
+    """
+    have, need = _kind(units), _kind(want)
+    if need == "level" and units != want:
+        raise DesignError(key, f"expected a level in {unit}, e.g. \"6 {unit}\" (20 log10 of an amplitude "
+                               f"ratio), got {_show(text)}")
+    if have != need and not (unit == "rad" and have == "ratio"):
+        example = {"angle": f"\"30 {unit}\"", "ratio": "a plain number such as \"0.5\""}.get(need, unit)
+        raise DesignError(key, f"expected {'an' if need == 'angle' else 'a'} {need}, e.g. {example}; "
+                               f"{_show(text)} is {'an' if have == 'angle' else 'a'} {have}")
+
+
 def parse_quantity(text: Any, unit: str, key: str) -> float:
     """A quantity (a string with units; a bare number only if 0 or dimensionless) in ``unit``.
 
@@ -266,6 +291,8 @@ def parse_quantity(text: Any, unit: str, key: str) -> float:
             raise DesignError(
                 key, f"wrong dimension: {_show(text)} is {units.dimensionality}, "
                 f"expected {want.dimensionality} (e.g. {unit})")
+        if want.dimensionless:
+            _same_kind(units, want, unit, key, text)
         if not math.isfinite(number):
             raise DesignError(key, f"must be finite, got {_show(text)}")
         try:

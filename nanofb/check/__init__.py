@@ -15,6 +15,10 @@ from ._check import check_design as check_design
 from ._check import default_travel as default_travel
 from ._conditions import CONDITIONS as CONDITIONS
 from ._conditions import condition_names as condition_names
+from ._margins import LoopMargins as LoopMargins
+from ._margins import loop_margins as loop_margins
+from ._margins import margin_conditions as margin_conditions
+from ._margins import sampled_margins as sampled_margins
 from ._result import CheckResult as CheckResult
 from ._result import Condition as Condition
 from ._rule import RELATIONS as RELATIONS

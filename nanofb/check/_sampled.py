@@ -10,6 +10,10 @@ judge are assembled below this layer, in ``nanofb.estimators._loop_maps``, the s
     (its estimator, feed-forward switch and ``Ts``; 8 frozen lattice phases) below 1. Not
     evaluated for the paper's window filter with ``T/Ts >`` :data:`MAX_WINDOW_TAPS`
     (:func:`sampled_cost_note` says why; the CLI prints it under the table).
+``sampled_gain_margin``, ``sampled_phase_margin``, ``sampled_disk_margin`` (only where the
+    ``[spec]`` sets ``gain_margin_min``, ``phase_margin_min``, ``disk_margin_min``)
+    the required margin below the worst over 8 frozen lattice phases of the same loop broken at the
+    plant input (:mod:`._margins`); not evaluated where ``sampled_loop_stable`` is not.
 ``settled_loop_map_stable`` (only where ``weak_noise_velocity`` fails: a hot tip)
     the spectral radius of the settled-tip map (the tip settles within a sample, the loop grows
     by about ``k_x/k_c`` per sample) below 1.
@@ -23,6 +27,7 @@ import numpy as np
 
 from .._params import Design
 from ..estimators import FeedbackLaw, estimator_choice, frozen_radius, settled_map
+from ._margins import margin_conditions
 from ._result import Condition
 
 __all__ = ["sampled_conditions", "sampled_cost_note", "MAX_WINDOW_TAPS", "N_SAMPLED_PHASES"]
@@ -48,7 +53,9 @@ def sampled_cost_note(design: Design) -> str | None:
     c = design.controller
     taps = c.T / c.sample_period
     if c.estimator == "paper" and taps > MAX_WINDOW_TAPS:
-        return (f"sampled_loop_stable not evaluated: the paper window's T/Ts = {taps:.0f} samples make the "
+        which = "sampled_loop_stable" + (" and the spec's sampled margins"
+                                         if design.spec_or_default.margin_limits() else "")
+        return (f"{which} not evaluated: the paper window's T/Ts = {taps:.0f} samples make the "
                 f"sampled analysis an eigenproblem of {taps + 5:.0f} states per lattice phase (more than "
                 f"{MAX_WINDOW_TAPS} + 5); nanofb validate judges this design by simulation")
     return None
@@ -71,6 +78,8 @@ def sampled_conditions(design: Design, *, weak_noise_velocity: bool = True) -> t
     out: list[Condition] = []
     if sampled_cost_note(design) is None:
         out.append(_loop_condition(design))
+    if sampled_cost_note(design) is None:
+        out.extend(margin_conditions(design))
     if not weak_noise_velocity:
         A, _ = settled_map(design, c.sample_period)
         rho = float(np.max(np.abs(np.linalg.eigvals(A))))

@@ -22,20 +22,26 @@ Each candidate (estimator, feed-forward, ``Ts``, ``k_x``, ``k_I``) is analysed w
   and the candidate goes to simulation whatever ``sigma_v``.
 
 The score of a candidate is its worst ratio over the spec items (``sigma_x / sigma_x_max``,
-``index / threshold``, the validity ratios); ``inf`` when unstable or without an orbit.
+``index / threshold``, the validity ratios, and ``required / worst`` of each sampled-loop margin the
+spec sets: ``gain_margin``, ``phase_margin``, ``disk_margin``, by
+:func:`nanofb.check.sampled_margins`, the function ``nanofb check`` judges them by); ``inf`` when
+unstable or without an orbit.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
-from .._params import Design, DesignError, Spec
+from .._params import MARGIN_NAMES, Design, DesignError, Spec
 from .._schema import FILE_UNITS
 from ..analysis import lattice_orbit, sampled_loop
+from ..check import sampled_margins
+from ..estimators import EstimatorChoice, estimator_choice
 
 __all__ = ["SearchBox", "Candidate", "Prediction", "predict", "candidates", "search_box", "SCREEN_ESTIMATORS"]
 
@@ -122,6 +128,9 @@ class Prediction:
     hold_ratio: float
     v_star: float
     friction: str = "smooth"
+    #: the candidate applied to the plant predicted on, and its estimator: for the margins, on demand
+    loop: Design | None = field(default=None, compare=False, repr=False)
+    choice: EstimatorChoice | None = field(default=None, compare=False, repr=False)
 
     @property
     def stable(self) -> bool:
@@ -150,11 +159,23 @@ class Prediction:
             out["velocity_noise"] = 3.0 * self.sigma_v(**noise) / self.v_star
         if spec.stick_slip == "forbid":
             out["stick_slip"] = self.slip_index / spec.stick_slip_threshold
+        limits = spec.margin_limits()
+        if limits and self.loop is not None:
+            worst = _worst_margins(self.loop, self.choice)
+            out.update({name: need / worst[name] if worst[name] > 0 else math.inf
+                        for name, need in limits.items()})
         return out
 
     def score(self, spec: Spec, design: Design, **noise: float) -> float:
         """The worst ratio of :meth:`ratios`."""
         return max(self.ratios(spec, design, **noise).values())
+
+
+@lru_cache(maxsize=4096)
+def _worst_margins(loop: Design, choice: EstimatorChoice | None) -> dict[str, float]:
+    """The worst gain [dB], phase [deg] and disk margins of ``loop`` over the frozen phases of the check."""
+    per_phase = sampled_margins(loop, choice=choice)
+    return {name: min(m.value(name) for m in per_phase) for name in MARGIN_NAMES}
 
 
 def slip_index(design: Design, feedforward: bool, k_x: float) -> tuple[float, bool]:
@@ -180,7 +201,8 @@ def predict(design: Design, cand: Candidate) -> Prediction:
     index, ok = slip_index(d, cand.feedforward, cand.k_x)
     return Prediction(candidate=cand, rho=rho, p_xi=px, p_eta=pe, pv_xi=pvx, pv_eta=pve, D_xi=p.D_xi,
                       D_eta=p.D_eta, slip_index=index, orbit_ok=ok, hold_ratio=hold,
-                      v_star=design.motion.v_star, friction=p.friction)
+                      v_star=design.motion.v_star, friction=p.friction, loop=d,
+                      choice=estimator_choice(cand.estimator, **params))
 
 
 def _unit_cov(d: Design, cand: Candidate, params: dict[str, Any], *,
