@@ -405,6 +405,8 @@ KEYS: tuple[Key, ...] = (
         "F_p dx over the stationary window per site (docs/design.md)", "nN*nm", "nN*nm", "energy",
         (1e-9, 1e12), "positive", default="none"),
     *(_bound(k.name, end, k) for k in _BOUNDED for end in ("min", "max")),
+    Key("spec", "robust", "the spec must hold on the nominal plant, the box corners and seeded samples "
+        "inside the uncertainty box", kind="bool", default="true with [uncertainty]"),
     # the sampled loop broken at the plant input, worst over the frozen lattice phases (docs/conditions.md)
     Key("spec", "gain_margin_min", "smallest gain margin of the sampled loop, 20 log10 of the loop-gain "
         "factor either way to instability (docs/conditions.md#sampled-margins)", "dB", "dB",
@@ -414,8 +416,6 @@ KEYS: tuple[Key, ...] = (
     Key("spec", "disk_margin_min", "smallest symmetric disk margin alpha = 1/max abs(S - 1/2) of the "
         "sampled loop (docs/conditions.md#sampled-margins)", "1", "1", "pure number", (0.0, 2.0),
         "positive", default="none"),
-    Key("spec", "robust", "the spec must hold on the nominal plant, the box corners and seeded samples "
-        "inside the uncertainty box", kind="bool", default="true with [uncertainty]"),
 )
 
 
