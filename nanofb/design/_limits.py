@@ -47,8 +47,8 @@ from ._screen import (
     slip_index,
 )
 
-__all__ = ["Limit", "LimitReport", "spec_limits", "screen", "calibration_limit", "gate_failures", "corner_score",
-           "SCAN_SITES"]
+__all__ = ["Limit", "LimitReport", "spec_limits", "screen", "calibration_limit", "gate_failures",
+           "corner_score", "SCAN_SITES"]
 
 #: Coarse grid of the limit analysis (the design search refines around its best).
 _COARSE_TS = (1.0, 10.0, 100.0)
@@ -340,8 +340,8 @@ def spec_limits(design: Design, spec: Spec | None = None) -> LimitReport:
         if failing:
             feasible = False
             limits.append(Limit("robust", math.inf, 1.0, "1", "check", math.nan, "1",
-                                "no candidate that meets the spec on the nominal plant passes nanofb check over "
-                                f"the uncertainty box; the best ({best.candidate.label()}) fails "
+                                "no candidate that meets the spec on the nominal plant passes nanofb check "
+                                f"over the uncertainty box; the best ({best.candidate.label()}) fails "
                                 + "; ".join(failing)))
         elif worst >= 1.0:
             lo, hi = 0.0, 1.0

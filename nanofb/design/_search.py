@@ -107,7 +107,8 @@ def _robust_order(design: Design, spec: Spec, preds: list[Prediction], first: Ca
     (:func:`._limits.gate_failures`), the best of the limit analysis first, then the next
     :data:`ROBUST_RANKED` of them by their worst predicted corner score; the others after."""
     nominal = design.nominal()
-    passing = [p for p in preds if p.score(spec, nominal) < 1.0 and not gate_failures(design, spec, p.candidate)]
+    passing = [p for p in preds
+               if p.score(spec, nominal) < 1.0 and not gate_failures(design, spec, p.candidate)]
     head = sorted(passing[:ROBUST_RANKED],
                   key=lambda p: (p.candidate != first, max(p.score(spec, nominal),
                                                            corner_score(design, p.candidate, spec))))
