@@ -26,6 +26,7 @@ for the best candidate of the search box every failing item is traced to what li
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from typing import Any
@@ -119,15 +120,20 @@ class LimitReport:
                 "limits": [lim.to_dict() for lim in self.limits]}
 
 
-def screen(design: Design, spec: Spec, box: SearchBox, *, coarse: bool = True) -> list[Prediction]:
-    """Predictions of the (coarse) grid, best first (lowest score; ties: the larger ``Ts``)."""
+def screen(design: Design, spec: Spec, box: SearchBox, *, coarse: bool = True,
+           keep: Callable[[Candidate], bool] | None = None) -> list[Prediction]:
+    """Predictions of the (coarse) grid, best first (lowest score; ties: the larger ``Ts``).
+
+    ``keep``: predict only the candidates it accepts (a robust search: those that pass the check
+    over the box, :func:`gate_failures`, a few ms each against a prediction's 0.1 s).
+    """
     if coarse:
         Ts = tuple(round_sig(t) for t in (spec.Ts_min * f for f in _COARSE_TS) if t <= max(box.Ts))
         grid = tuple(v for v in _COARSE_KX if box.k_x[0] <= v <= box.k_x[1]) + (box.k_x[1],)
         cands = [c for c in candidates(design, replace(box, Ts=Ts)) if c.k_x in grid]
     else:
         cands = candidates(design, box)
-    preds = [predict(design, c) for c in cands]
+    preds = [predict(design, c) for c in cands if keep is None or keep(c)]
     return sorted(preds, key=lambda p: (p.score(spec, design), -p.candidate.Ts))
 
 
@@ -290,7 +296,17 @@ def spec_limits(design: Design, spec: Spec | None = None) -> LimitReport:
     calib = calibration_limit(design, spec, box) if spec.is_robust(design) else None
     if calib is not None:  # ruled out in closed form: nothing to screen
         return LimitReport(feasible=False, limits=(calib,), best=None, score=math.inf, box=box)
-    preds = screen(nominal, spec, box)
+    robust = spec.is_robust(design)
+    keep = (lambda c: not gate_failures(design, spec, c)) if robust else None
+    preds = screen(nominal, spec, box, keep=keep)
+    if not preds:  # a robust spec that no candidate's loop structure survives: name the rows
+        preds = screen(nominal, spec, box)
+        failing = gate_failures(design, spec, preds[0].candidate)
+        text = ("no candidate of the search box passes nanofb check over the uncertainty box; the best on "
+                f"the nominal plant ({preds[0].candidate.label()}) fails " + "; ".join(failing))
+        return LimitReport(feasible=False, limits=(Limit("robust", math.inf, 1.0, "1", "check", math.nan, "1",
+                                                         text),),
+                           best=preds[0].candidate, score=math.inf, predictions=tuple(preds), box=box)
     best = preds[0]
     score = best.score(spec, nominal)
     limits: list[Limit] = []
@@ -334,7 +350,7 @@ def spec_limits(design: Design, spec: Spec | None = None) -> LimitReport:
         limits.append(Limit("stick_slip", math.inf, 1.0, "1", "Ts_min", math.nan, "s",
                             "no candidate of the search box has a stable sampled loop with a lattice orbit"))
     feasible = not limits
-    if feasible and spec.is_robust(design):
+    if feasible and robust:
         best, worst = _robust_best(design, nominal, spec, preds)
         failing = gate_failures(design, spec, best.candidate) if math.isinf(worst) else ()
         if failing:

@@ -103,24 +103,33 @@ class DesignSearch:
 
 
 def _robust_order(design: Design, spec: Spec, preds: list[Prediction], first: Candidate) -> list[Prediction]:
-    """A robust search's simulation order: the candidates that pass ``nanofb check`` over the box
-    (:func:`._limits.gate_failures`), the best of the limit analysis first, then the next
-    :data:`ROBUST_RANKED` of them by their worst predicted corner score; the others after."""
+    """A robust search's simulation order: among the candidates that pass ``nanofb check`` over the
+    box (:func:`._limits.gate_failures`), the first :data:`ROBUST_RANKED` are judged at the corners
+    too; those predicted to meet the spec everywhere with margin 0.9 come first, cheapest validation
+    first (the best of the limit analysis, ``first``, among them), then the rest by their worst
+    predicted corner; the candidates that fail the check come last."""
     nominal = design.nominal()
     passing = [p for p in preds
                if p.score(spec, nominal) < 1.0 and not gate_failures(design, spec, p.candidate)]
-    head = sorted(passing[:ROBUST_RANKED],
-                  key=lambda p: (p.candidate != first, max(p.score(spec, nominal),
-                                                           corner_score(design, p.candidate, spec))))
+    if not any(p.candidate == first for p in passing[:ROBUST_RANKED]):
+        passing = [p for p in passing if p.candidate == first] + passing
+    head = passing[:ROBUST_RANKED]
+
+    def key(p: Prediction) -> tuple[int, float]:
+        worst = max(p.score(spec, nominal), corner_score(design, p.candidate, spec))
+        return (0, validation_seconds(design, p)) if worst < 0.9 else (1, worst)
+
+    head = sorted(head, key=key)
     return head + [p for p in preds if p not in head]
 
 
 def _refine(design: Design, spec: Spec, box: SearchBox, preds: list[Prediction], *,
-            fine: bool = False) -> list[Prediction]:
+            fine: bool = False, keep: Callable[[Candidate], bool] | None = None) -> list[Prediction]:
     """Neighbours of the best few candidates, predicted; all predictions ranked (see the module docstring).
 
     ``fine`` (a robust search, whose calibration limits bound ``k_x`` from above and the lattice
-    from below) adds the ``k_x`` steps ``x 2**(+-1/2)``.
+    from below) adds the ``k_x`` steps ``x 2**(+-1/2)``; ``keep`` skips the neighbours it rejects
+    (a robust search: those failing the check over the box).
     """
     seen = {p.candidate for p in preds}
     extra = []
@@ -138,7 +147,8 @@ def _refine(design: Design, spec: Spec, box: SearchBox, preds: list[Prediction],
                                      round_sig(kx), round_sig(kI))
                     if cand not in seen:
                         seen.add(cand)
-                        extra.append(predict(design, cand))
+                        if keep is None or keep(cand):
+                            extra.append(predict(design, cand))
     allp = list(preds) + extra
     best = min(p.score(spec, design) for p in allp)
     return sorted(allp, key=lambda p: _rank(p, spec, design, best))
@@ -206,7 +216,8 @@ def design_validate(design: Design, *, spec: Spec | None = None, seed: int = 0, 
         return DesignSearch(validated=False, design=replace(design, spec=spec), validation=None,
                             limits=limits)
     robust = spec.is_robust(design)
-    preds = _refine(design.nominal(), spec, limits.box, list(limits.predictions), fine=robust)
+    keep = (lambda c: not gate_failures(design, spec, c)) if robust else None
+    preds = _refine(design.nominal(), spec, limits.box, list(limits.predictions), fine=robust, keep=keep)
     if robust and limits.feasible:
         preds = _robust_order(design, spec, preds, limits.best)
     say(f"{len(preds)} candidates analysed; predicted best: {preds[0].candidate.label()} "
