@@ -276,3 +276,33 @@ def test_works_section_from_a_design_file(tmp_path):
     none_md, none_numbers = works_section(None, runner, tmp_path, {})
     assert none_numbers["design"] is None and "No design file" in none_md
     assert none_numbers["limits"] == limits.to_dict()
+
+
+def test_linear_friction_regime_and_what_works_at_the_papers_noise(repro):
+    # issue 20: the paper's noise with friction linear about v*, decided per claim; the validated design there
+    from dataclasses import replace
+
+    from nanofb import load_design
+    from nanofb.report._regimes import LINEAR_FRICTION, fd_temperature
+    from nanofb.report._works_section import DEFAULT_DESIGN_FILE, LINEAR_VALIDATE_PATHS
+
+    text = repro.report.read_text()
+    fb = PRESETS["paper-feedback"]
+    T = fd_temperature(fb.plant, fb.motion.v_star)
+    assert f"{T:.4g} K" in text  # computed from k_B T = D_xi v*/(2 F_f1), not typed in
+    numbers = repro.extra["regime_numbers"]
+    assert numbers[LINEAR_FRICTION]["friction"] == "linear" and numbers["paper noise"]["friction"] == "smooth"
+    for row in repro.extra["regimes"]:
+        assert [c.friction for c in row.cells] == [numbers[c.regime]["friction"] for c in row.cells]
+    assert f"{LINEAR_FRICTION} (`linear` friction)" in text and "paper noise (`smooth` friction)" in text
+    works = repro.extra["works"]
+    lin = works["paper_noise_linear"]
+    design = load_design(DEFAULT_DESIGN_FILE)
+    assert lin["friction"] == "linear" and lin["n_paths"] == min(LINEAR_VALIDATE_PATHS, 6)
+    hot = replace(design.plant, D_xi=fb.plant.D_xi)
+    assert lin["temperature_K"] == fd_temperature(hot, design.motion.v_star)
+    assert lin["validate_all_passed"] == all(c["passed"] for c in lin["validate"])
+    assert [c["name"] for c in lin["validate"]][0] == "no_divergence"
+    # the paper's design in the linear column is the regime table's own run (the runner's cache)
+    col = next(k for k in works["runs"] if "`linear` friction / paper's design" in k)
+    assert works["runs"][col]["stick_slip_index"] == numbers[LINEAR_FRICTION]["slip"]["fb_paper"].index

@@ -14,9 +14,12 @@ from nanofb.report._estimator_section import explained
 from nanofb.report._markdown import conclusion_lines, write_report
 from nanofb.report._noise_section import NOISE_PLAN, NOISE_PLAN_QUICK, effective_noise, figure_verdicts
 from nanofb.report._regimes import (
+    LINEAR_FRICTION,
     NOISE_REGIMES,
     RegimeCell,
+    fd_temperature,
     regime_design,
+    regime_run_size,
     slip_verdict,
     suppression_verdict,
     tracking_verdict,
@@ -80,7 +83,56 @@ def test_regime_designs_change_only_the_noise():
         regime_design(d, "loud")
     with pytest.raises(ValueError):
         RegimeCell("loud", "reproduced", "")
-    assert NOISE_REGIMES == ("noise-free", "weak noise", "paper noise")
+    assert NOISE_REGIMES == ("noise-free", "weak noise", "paper noise", LINEAR_FRICTION)
+
+
+def test_linear_friction_regime_changes_only_the_friction_law():
+    from dataclasses import replace
+
+    from nanofb.validate import RunSettings
+
+    for name in ("paper-feedback", "paper-uncertain", "paper-open-loop-stickslip", "paper-open-loop-smooth"):
+        d = PRESETS[name]
+        lin = regime_design(d, LINEAR_FRICTION)
+        assert d.plant.friction == "smooth" and lin.plant.friction == "linear"
+        assert replace(lin.plant, friction=d.plant.friction) == d.plant  # the paper's D_xi and D_eta kept
+        assert (lin.controller, lin.motion, lin.initial, lin.uncertainty) == (
+            d.controller, d.motion, d.initial, d.uncertainty)
+        assert lin.name != d.name  # its runs are cached apart from the smooth law's
+    s = RunSettings.for_mode(quick=False)
+    assert regime_run_size(LINEAR_FRICTION, s, "sticky") == {"t_end": 20.0}  # past the ~8 s pinned start
+    assert regime_run_size(LINEAR_FRICTION, replace(s, t_end=30.0), "feedback") == {"t_end": 30.0}
+    with pytest.raises(ValueError, match="friction"):
+        RegimeCell(LINEAR_FRICTION, "reproduced", "", "viscous")
+
+
+def test_fd_temperature_inverts_the_design_files_temperature_key():
+    # independent references: SI by hand, and `[plant] temperature`, which sets D_xi = 2 k_B T F_f1/v*
+    import re
+
+    from nanofb import loads_design
+    from nanofb._design_file import design_to_toml
+
+    fb = PRESETS["paper-feedback"]
+    T_paper = fd_temperature(fb.plant, fb.motion.v_star)
+    assert T_paper == pytest.approx(0.01 * 3.0 / (2 * 1.0 * 1.380649e-23 * 1e18), rel=1e-12)
+    assert 1000 < T_paper < 1100  # MODEL.md trap 9: "about 1000 K"
+    text = re.sub(r"(?m)^D_xi = .*$", 'friction = "linear"\ntemperature = "300 K"', design_to_toml(fb))
+    at300 = loads_design(text)
+    assert fd_temperature(at300.plant, at300.motion.v_star) == pytest.approx(300.0, rel=1e-12)
+    assert at300.plant.D_xi == pytest.approx(2.8e-3, rel=0.02)  # MODEL.md: 300 K gives 2.8e-3 nN^2 s
+
+
+def test_linear_regime_verdicts_use_the_same_logic():
+    # the decisions of the measured linear-friction runs (20 paths x 20 s, seed 0): index, floor -> verdict
+    sticky, smooth, fb = _st(2.33, 0.364), _st(1.54, 0.151), _st(2.74, 0.376)
+    assert slip_verdict(smooth, expect_present=False) == "reproduced"
+    assert slip_verdict(sticky, expect_present=True) == "reproduced"
+    assert suppression_verdict(sticky, fb) == "differs"  # the `paper` controller still slips
+    a = PRESETS["paper-uncertain"].true_plant().a
+    assert tracking_verdict(0.6, a, _st(2.42, 0.369)) == "differs"
+    # with 5 paths the 15 nN floor grows by sqrt(20/5) and the criterion no longer decides
+    assert slip_verdict(_st(2.33, 0.364 * 2), expect_present=True) == "not checkable"
 
 
 def test_figure_verdicts_and_bracket():

@@ -225,8 +225,11 @@ def claim_rows(
     return b.rows
 
 
-def claims_markdown(rows: list[Row]) -> str:
-    """The section: its anchor, heading, caption and the table of ``rows``."""
+def claims_markdown(rows: list[Row], *, friction: str) -> str:
+    """The section: its anchor, heading, caption and the table of ``rows``.
+
+    ``friction`` is the friction law of the paper-noise runs the trajectory rows were decided on.
+    """
     table = [
         [r.claim.statement, f"`{r.claim.source}`{number_of(r.claim.source)}", r.quoted, r.computed,
          f"**{r.verdict}**", r.why]
@@ -234,7 +237,8 @@ def claims_markdown(rows: list[Row]) -> str:
     ]
     return "\n".join([
         '<a id="claims"></a>', "## The paper's numbers against nanofb's", "",
-        "Claims about trajectories are decided here at the paper's noise; the "
-        "[next section](#regimes) decides them in each regime.", "",
+        f"Claims about trajectories are decided here at the paper's noise with the `{friction}` friction "
+        "law; the [next section](#regimes) decides them in each regime, one of them with friction "
+        "linear about v*.", "",
         md_table(["claim", "where", "paper says", "nanofb computes", "verdict", "why / how"], table),
     ])

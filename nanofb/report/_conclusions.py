@@ -4,15 +4,16 @@ from __future__ import annotations
 
 from typing import Any
 
-from ._regimes import NOISE_REGIMES, RegimeRow
+from ._regimes import LINEAR_FRICTION, NOISE_REGIMES, RegimeRow
 from ._sampled_section import HOT_TIP_GAINS
 
 __all__ = ["conclusions"]
 
 
 #: How a sentence names each regime.
-_PHRASE = {"noise-free": "without noise", "weak noise": "at weak noise", "paper noise": "at the paper's "
-                                                                                        "noise"}
+_PHRASE = {"noise-free": "without noise", "weak noise": "at weak noise",
+           "paper noise": "at the paper's noise (`smooth` friction)",
+           LINEAR_FRICTION: "at the paper's noise with friction linear about v*"}
 
 
 def _where(regimes: list[str]) -> str:
@@ -119,7 +120,9 @@ def _limits(works: dict[str, Any]) -> str:
     if lim.get("feasible", True) or not lim.get("limits"):
         return ""
     first = lim["limits"][0]
-    return (f"at the paper's noise the analysis finds no causal design that meets the spec, limited by "
+    law = works.get("limits_friction", "smooth")
+    return (f"at the paper's noise (`{law}` friction) the analysis finds no causal design that meets the "
+            f"spec, limited by "
             f"{first['limited_by']} (needed {first['limited_by']} <= {first['needed']:.3g} "
             f"{first['needed_unit']})")
 
@@ -135,7 +138,13 @@ def _works(works: dict[str, Any]) -> str:
     text = (f"The design `{works['design']}` ({works['estimator']} estimator) {verdict} `nanofb validate` "
             "on its "
             f"own plant{err}")
-    return text + (f", but {limits}." if limits else ".")
+    text += f", but {limits}" if limits else ""
+    lin = works.get("paper_noise_linear")
+    if lin:
+        text += (f"; with friction linear about v*, where the paper's D_xi is a tip at "
+                 f"{lin['temperature_K']:.3g} K, it {'passes' if lin['validate_all_passed'] else 'fails'} "
+                 "at the paper's noise")
+    return text + "."
 
 
 def conclusions(

@@ -1,11 +1,15 @@
-"""The paper's claims about trajectories, decided in three noise regimes side by side.
+"""The paper's claims about trajectories, decided in four regimes side by side.
 
 At the paper's noise the stick-slip criterion is noise-dominated (the thermal jitter of the
 mean path exceeds the threshold by itself), so a claim about trajectories cannot be decided
 there. Noise-free (``D_xi = D_eta = 0``) the runs are deterministic and the criterion always
 decides; with the weak noise of the ``weak-noise`` preset it decides as long as its noise floor
-is small. Each claim gets one verdict per regime, and "not checkable" only where the regime's
-noise floor makes the criterion undecidable.
+is small. The fourth regime keeps the paper's noise but applies friction linear about ``v*``
+(``[plant] friction = "linear"``): there the thermal noise obeys fluctuation-dissipation, the tip is
+at the temperature :func:`fd_temperature` (about 1000 K for the paper's numbers) instead of running
+hot under the log law, and the criterion decides again. Each claim gets one verdict per regime, each
+verdict names its friction law, and "not checkable" only where the regime's noise floor makes the
+criterion undecidable.
 """
 
 from __future__ import annotations
@@ -13,8 +17,9 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Any
 
-from .._params import Design
+from .._params import FRICTION_CHOICES, Design, Plant
 from .._presets import PRESETS
+from .._schema import K_B
 from ..sim import MIN_STATIONARY_PATHS, SimResult
 from ..validate import STICK_SLIP_THRESHOLD, Runner, RunSettings, StickSlip, stick_slip
 from ._claims import PAPER_CLAIMS, Claim
@@ -23,6 +28,9 @@ from ._sections import ESTIMATORS
 
 __all__ = [
     "NOISE_REGIMES",
+    "PRESET_FRICTION_REGIMES",
+    "LINEAR_FRICTION",
+    "fd_temperature",
     "TRAJECTORY_CLAIMS",
     "RegimeCell",
     "RegimeRow",
@@ -36,8 +44,12 @@ __all__ = [
     "regimes_markdown",
 ]
 
+#: The regime of the paper's noise with friction linear about v* (fluctuation-dissipation consistent).
+LINEAR_FRICTION = "paper noise, linear friction"
+#: The regimes that keep the presets' own friction law (``smooth``).
+PRESET_FRICTION_REGIMES = ("noise-free", "weak noise", "paper noise")
 #: The regimes, in the order of the report's columns.
-NOISE_REGIMES = ("noise-free", "weak noise", "paper noise")
+NOISE_REGIMES = (*PRESET_FRICTION_REGIMES, LINEAR_FRICTION)
 #: The claims of the paper about trajectories (keys of :data:`PAPER_CLAIMS`).
 TRAJECTORY_CLAIMS = ("open_loop_smooth", "open_loop_stickslip", "feedback_suppresses", "robust_tracking")
 #: Duration of the noise-free runs [s]: the paper's 20 s (deterministic, so cheap).
@@ -47,11 +59,20 @@ NOISE_FREE_T_END = 20.0
 WEAK_T_END = {"sticky": 12.0, "smooth": 8.0, "feedback": 4.0}
 
 
+def fd_temperature(plant: Plant, v_star: float) -> float:
+    """Temperature [K] at which ``plant.D_xi`` obeys fluctuation-dissipation under friction linear about v*.
+
+    ``D_xi = 2 k_B T gamma`` with ``gamma = F_f1/v*`` (MODEL.md trap 9): ``T = D_xi v*/(2 F_f1 k_B)``.
+    """
+    return plant.D_xi * v_star / (2.0 * plant.F_f1 * K_B)
+
+
 def regime_design(design: Design, regime: str) -> Design:
-    """``design`` in a regime: noise off, the ``weak-noise`` preset's ``D_xi``, or unchanged.
+    """``design`` in a regime: noise off, the ``weak-noise`` preset's ``D_xi``, unchanged, or linear friction.
 
     ``noise-free`` sets ``D_xi = D_eta = 0``; ``weak noise`` sets ``D_xi`` to that of the
-    ``weak-noise`` preset (``D_eta`` unchanged); ``paper noise`` returns ``design``. Where the result
+    ``weak-noise`` preset (``D_eta`` unchanged); ``paper noise`` returns ``design``;
+    :data:`LINEAR_FRICTION` keeps the noise and sets ``plant.friction = "linear"``. Where the result
     equals a preset but for its name (the paper's feedback design at weak noise is ``weak-noise``),
     that preset is returned.
     """
@@ -61,6 +82,8 @@ def regime_design(design: Design, regime: str) -> Design:
         plant, tag = design.plant.noise_free(), "noise-free"
     elif regime == "weak noise":
         plant, tag = replace(design.plant, D_xi=PRESETS["weak-noise"].plant.D_xi), "weak-Dxi"
+    elif regime == LINEAR_FRICTION:
+        plant, tag = replace(design.plant, friction="linear"), "linear-friction"
     else:
         raise ValueError(f"unknown regime {regime!r}; known: {', '.join(NOISE_REGIMES)}")
     out = replace(design, plant=plant, name=f"{design.name}@{tag}")
@@ -76,9 +99,14 @@ def regime_run_size(regime: str, settings: RunSettings, kind: str = "sticky") ->
     Noise-free runs are deterministic: :data:`MIN_STATIONARY_PATHS` identical paths over the paper's
     20 s. Weak-noise runs keep the settings' paths over :data:`WEAK_T_END` of their kind (``sticky``,
     ``smooth``, ``feedback``), or the settings' duration where longer. The paper's noise: the settings.
+    :data:`LINEAR_FRICTION`: the settings' paths over the paper's 20 s (or the settings' duration where
+    longer): the tip is not hot under linear friction, so the step is that of a cool tip (20 paths x
+    20 s of the six runs: about 30 s on 2 cores), and the 15 nN tip is pinned for its first ~8 s.
     """
     if regime == "noise-free":
         return {"n_paths": MIN_STATIONARY_PATHS, "t_end": max(NOISE_FREE_T_END, settings.t_end)}
+    if regime == LINEAR_FRICTION:
+        return {"t_end": max(NOISE_FREE_T_END, settings.t_end)}
     if regime == "weak noise":
         return {"t_end": max(WEAK_T_END[kind], settings.t_end)}
     return {}
@@ -86,17 +114,20 @@ def regime_run_size(regime: str, settings: RunSettings, kind: str = "sticky") ->
 
 @dataclass(frozen=True)
 class RegimeCell:
-    """One claim in one regime: the verdict and what it rests on."""
+    """One claim in one regime: the verdict, what it rests on and the friction law it belongs to."""
 
     regime: str
     verdict: str  # "reproduced", "differs" or "not checkable"
     computed: str
+    friction: str = "smooth"  # the simulated plant's `[plant] friction`
 
     def __post_init__(self) -> None:
         if self.regime not in NOISE_REGIMES:
             raise ValueError(f"RegimeCell.regime must be one of {NOISE_REGIMES}, got {self.regime!r}")
         if self.verdict not in ("reproduced", "differs", "not checkable"):
             raise ValueError(f"RegimeCell.verdict: unknown verdict {self.verdict!r}")
+        if self.friction not in FRICTION_CHOICES:
+            raise ValueError(f"RegimeCell.friction must be one of {FRICTION_CHOICES}, got {self.friction!r}")
 
 
 @dataclass(frozen=True)
@@ -199,7 +230,8 @@ def decide_regimes(
     -------
     (list of RegimeRow, dict)
         The rows (order of :data:`TRAJECTORY_CLAIMS`) and, per regime, the runs (``runs``), their
-        stick-slip criteria (``slip``) and the uncertain plant's mean error (``robust_error_nm``).
+        stick-slip criteria (``slip``), the uncertain plant's mean error (``robust_error_nm``) and the
+        friction law simulated (``friction``).
     """
 
     claims = {c.key: c for c in PAPER_CLAIMS}
@@ -234,13 +266,14 @@ def decide_regimes(
             "robust_error_nm": err,
             "t_end": {k: float(r.ds["time"].values[-1]) for k, r in runs.items()},
             "n_paths": int(runs["sticky"].ds.attrs["n_paths"]),
+            "friction": (law := regime_design(designs["sticky"], regime).plant.friction),
         }
         sm, st, fb = slip["smooth"], slip["sticky"], slip["fb_paper"]
         cells["open_loop_smooth"].append(
-            RegimeCell(regime, slip_verdict(sm, expect_present=False), index_text(sm))
+            RegimeCell(regime, slip_verdict(sm, expect_present=False), index_text(sm), law)
         )
         cells["open_loop_stickslip"].append(
-            RegimeCell(regime, slip_verdict(st, expect_present=True), index_text(st))
+            RegimeCell(regime, slip_verdict(st, expect_present=True), index_text(st), law)
         )
         errors = {e: _mean_error(runs[f"fb_{e}"]) for e in ESTIMATORS}
         numbers[regime]["feedback_error_nm"] = errors
@@ -255,14 +288,18 @@ def decide_regimes(
                 regime,
                 suppression_verdict(st, fb),
                 f"{est_text('paper')}; open loop: {index_text(st)} ({others})",
+                law,
             )
         )
-        err_text = "no surviving paths" if err is None else f"mean error {err:.3g} nm (a/4 = {a / 4:g} nm)"
+        se = "" if err is None else f" +- {runs['unc_paper'].stationary()['mean_error_se_nm']:.2g}"
+        err_text = ("no surviving paths" if err is None else
+                    f"mean error {err:.3g}{se} nm (a/4 = {a / 4:g} nm)")
         cells["robust_tracking"].append(
             RegimeCell(
                 regime,
                 tracking_verdict(err, a, slip["unc_paper"]),
                 f"{err_text}, {index_text(slip['unc_paper'])}",
+                law,
             )
         )
     rows = [RegimeRow(claims[k], tuple(cells[k])) for k in TRAJECTORY_CLAIMS]
@@ -289,6 +326,10 @@ def regimes_markdown(rows: list[RegimeRow], numbers: dict[str, Any]) -> str:
         )
 
     sizes = "; ".join(f"{r}: {numbers[r]['n_paths']} paths x {durations(r)}" for r in NOISE_REGIMES)
+    fb = PRESETS["paper-feedback"]
+    lin = regime_design(fb, LINEAR_FRICTION).plant
+    law = {r: numbers[r]["friction"] for r in NOISE_REGIMES}
+    preset_law = ", ".join(sorted({law[r] for r in PRESET_FRICTION_REGIMES}))
     table = [
         [f"{row.claim.statement} (`{row.claim.source}`)"]
         + [f"**{c.verdict}**: {c.computed}" for c in row.cells]
@@ -302,12 +343,18 @@ def regimes_markdown(rows: list[RegimeRow], numbers: dict[str, Any]) -> str:
             "Noise-free: D_xi = D_eta = 0 (deterministic). Weak noise: D_xi of the `weak-noise` preset "
             f"({PRESETS['weak-noise'].plant.D_xi:.3g} nN^2 s), D_eta as in the paper's presets. Paper "
             "noise: the "
-            f"paper's presets (sqrt(D_xi) = {PRESETS['paper-feedback'].plant.D_xi ** 0.5:g} nN s^1/2). "
-            f"Runs: {sizes}; "
+            f"paper's presets (sqrt(D_xi) = {fb.plant.D_xi ** 0.5:g} nN s^1/2). These three simulate the "
+            f"presets' friction law `{preset_law}` (the log law F_f0 + F_f1 ln(v/v_1), regularized near "
+            "v = 0) on the instantaneous velocity, which runs a tip at the paper's noise hot. "
+            f"{LINEAR_FRICTION.capitalize()}: the paper's D_xi and D_eta with `[plant] friction = "
+            f"\"{law[LINEAR_FRICTION]}\"` (the law linearized about v*, damping F_f1/v*), under which the "
+            "thermal force obeys fluctuation-dissipation: k_B T = D_xi v*/(2 F_f1) puts the tip at "
+            f"{fd_temperature(lin, fb.motion.v_star):.4g} K. Each column header names the friction law its "
+            f"verdicts belong to. Runs: {sizes}; "
             "windows: the second half of each run (the tip is pinned until the push reaches the force that "
             "breaks it loose, about 8 s in the 15 nN open loop without noise). " + threshold_note(),
             "",
-            md_table(["claim", *NOISE_REGIMES], table),
+            md_table(["claim", *(f"{r} (`{law[r]}` friction)" for r in NOISE_REGIMES)], table),
             "",
             "Open loop u = v* t (the paper's `Plot of the motion of the sample pushed by constant control`): "
             "ideal trajectory red with plus signs, F_f2 = 0.25 nN green dashed with triangles, 15 nN blue "

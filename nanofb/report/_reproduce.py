@@ -23,7 +23,13 @@ from ._estimator_section import estimator_section
 from ._intro_section import intro_markdown
 from ._markdown import write_report
 from ._noise_section import NOISE_PLAN, NOISE_PLAN_QUICK, noise_section, regime_point
-from ._regimes import NOISE_REGIMES, decide_regimes, regime_design, regimes_markdown
+from ._regimes import (
+    LINEAR_FRICTION,
+    PRESET_FRICTION_REGIMES,
+    decide_regimes,
+    regime_design,
+    regimes_markdown,
+)
 from ._runs_section import runs_markdown
 from ._sampled_section import sampled_data_section
 from ._sections import ESTIMATORS
@@ -151,7 +157,7 @@ def _report_parts(result: Reproduction, settings: RunSettings, md: dict[str, str
     """
     x = result.extra
     yield intro_markdown(quick=result.quick, settings=settings, conclusions=result.conclusions)
-    yield claims_markdown(result.rows)
+    yield claims_markdown(result.rows, friction=PRESETS["paper-feedback"].plant.friction)
     yield regimes_markdown(x["regimes"], x["regime_numbers"])
     yield from (md[k] for k in ("noise", "estimator", "works"))
     yield statistics_markdown(x["stationary"], x["stationary_uncertain"], x["stick_slip"])
@@ -250,7 +256,8 @@ def _run_sections(
     sections["noise"] = noise_section(d.by_kind(), extra_points, NOISE_PLAN_QUICK if quick else NOISE_PLAN,
                                       seed=runner.settings.seed, store=out / "noise-sweep",
                                       paper_D_xi=fb.plant.D_xi)
-    est_runs = {r: (regime_design(fb, r), regime_numbers[r]["runs"]["fb_paper"]) for r in NOISE_REGIMES}
+    est_runs = {r: (regime_design(fb, r), regime_numbers[r]["runs"]["fb_paper"])
+                for r in PRESET_FRICTION_REGIMES}  # the estimator's prediction is checked on the presets' law
     shown = {x.name for x, _ in est_runs.values()}  # `weak-noise` is the weak regime's feedback design
     est_runs.update({x.name: (x, runner.run(x, "paper", **weak_run_size(x, "paper", runner)))
                      for x in d.weak if x.name not in shown})
@@ -266,7 +273,8 @@ def _regime_figures(numbers: dict[str, Any], out: Path, v_star: float) -> dict[s
     cols_fb = {r: {"open-loop": n["runs"]["sticky"], **{e: n["runs"][f"fb_{e}"] for e in ESTIMATORS}}
                for r, n in numbers.items()}
     cols_unc = {r: {"paper": n["runs"]["unc_paper"]} for r, n in numbers.items()}
-    period = {"smooth": {"paper noise": PRESETS["paper-feedback"].plant.a / v_star}}  # one lattice period
+    lattice_period = PRESETS["paper-feedback"].plant.a / v_star
+    period = {"smooth": {r: lattice_period for r in ("paper noise", LINEAR_FRICTION)}}
     return {
         "open_loop": _figures.save(_figures.regime_figure(
             cols_open, v_star, title="Open loop u = v* t: F_f2 = 0.25 nN and 15 nN", **period),

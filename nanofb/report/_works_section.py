@@ -4,7 +4,10 @@ The design is read from a file (``nanofb reproduce --design FILE``; by default t
 ``examples/weak-noise-quiet-design.toml`` written by ``nanofb design preset:weak-noise-quiet
 --validate``). The section shows its gains, sample period and estimator, its ``check`` and
 ``validate`` tables, and its trajectories beside the paper's design (same plant, the paper's gains
-and estimator) on its own plant and at the paper's thermal noise.
+and estimator) on its own plant and at the paper's thermal noise, under its own friction law and
+under friction linear about v*. Under linear friction the paper's ``D_xi`` is a tip at the
+fluctuation-dissipation temperature :func:`~nanofb.report._regimes.fd_temperature` (about 1000 K),
+and the design is also judged there by :func:`~nanofb.validate.validate_design` against its spec.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from ..sim import design_controller
 from ..validate import Runner, ValidationResult, stick_slip, validate_design
 from . import _figures
 from ._markdown import check_md, md_table
+from ._regimes import LINEAR_FRICTION, fd_temperature, regime_design, regime_run_size
 
 __all__ = ["works_section", "DEFAULT_DESIGN_FILE", "default_design_file", "design_estimator"]
 
@@ -42,6 +46,11 @@ PAPER_NOISE_T_END = 2.0
 #: Size of the design's own trajectory runs: a validated design samples fast (``Ts`` ~ 1e-5 s), and its
 #: estimator may run on the simulator's Python path, so its runs are short and few.
 DESIGN_RUN = {"n_paths": 4, "t_end": 1.0}
+#: Paths of the validation at the paper's noise under linear friction (validate's own duration, which
+#: the spec's scan length sets: 3.3 s for the default design). Its margins are wide: at 8 paths (seed 0)
+#: sigma_x = 0.012 nm with a standard error of 2e-4 nm against the spec's 0.0625 nm, and a stick-slip
+#: index of 1.2 with a noise floor of 0.1 v* against 2; 20 paths would cost 2.5 times more for nothing.
+LINEAR_VALIDATE_PATHS = 8
 
 
 def design_estimator(design: Design) -> str:
@@ -56,9 +65,13 @@ def _paper_controller_on(design: Design) -> Design:
     )
 
 
-def _at_paper_noise(design: Design) -> Design:
+def _at_paper_noise(design: Design, friction: str | None = None) -> Design:
+    """``design`` with the paper's ``D_xi`` (its own ``D_eta``), under ``friction`` (default its own law)."""
     D = PRESETS["paper-feedback"].plant.D_xi
-    return replace(design, plant=replace(design.plant, D_xi=D), name=f"{design.name}@paper-Dxi")
+    law = design.plant.friction if friction is None else friction
+    tag = "" if law == design.plant.friction else f",{law}-friction"
+    return replace(design, plant=replace(design.plant, D_xi=D, friction=law, temperature=None),
+                   name=f"{design.name}@paper-Dxi{tag}")
 
 
 def limits_md(design: Design) -> tuple[list[str], LimitReport]:
@@ -66,7 +79,8 @@ def limits_md(design: Design) -> tuple[list[str], LimitReport]:
     rep = spec_limits(design)
     verdict = ("the analysis predicts that a design in the search box meets the spec" if rep.feasible else
                "the analysis predicts that **no** causal design in the search box meets the spec")
-    lines = [f"On the plant of `{design.name}` (D_xi = {design.plant.D_xi:g} nN^2 s, D_eta = "
+    lines = [f"On the plant of `{design.name}` (`{design.plant.friction}` friction, D_xi = "
+             f"{design.plant.D_xi:g} nN^2 s, D_eta = "
              f"{design.plant.D_eta:g} nN^2 s; `nanofb.design.spec_limits`, analysis only) {verdict}:", ""]
     lines += [f"- {line}" for line in rep.lines()] + [""]
     return lines, rep
@@ -118,14 +132,20 @@ def _run_columns(
     t_hot = min(s.t_end, PAPER_NOISE_T_END)
     size = {"n_paths": min(DESIGN_RUN["n_paths"], s.n_paths), "t_end": min(DESIGN_RUN["t_end"], s.t_end)}
     hot = {"n_paths": size["n_paths"], "t_end": min(size["t_end"], t_hot)}
+    fb = PRESETS["paper-feedback"]
     columns: dict[str, dict[str, Any]] = {
         f"its plant (D_xi = {design.plant.D_xi:.3g})": {
             "this design": runner.run(design, ctrl, **size),
             "paper's design": runner.run(paper, "paper"),
         },
-        f"paper's noise (D_xi = {PRESETS['paper-feedback'].plant.D_xi:g})": {
+        f"paper's noise (D_xi = {fb.plant.D_xi:g}), `{design.plant.friction}` friction": {
             "this design": runner.run(_at_paper_noise(design), ctrl, **hot),
-            "paper's design": runner.run(PRESETS["paper-feedback"], "paper"),  # the report's own run
+            "paper's design": runner.run(fb, "paper"),  # the report's own run
+        },
+        f"paper's noise (D_xi = {fb.plant.D_xi:g}), `linear` friction": {
+            "this design": runner.run(_at_paper_noise(design, "linear"), ctrl, **hot),
+            "paper's design": runner.run(regime_design(fb, LINEAR_FRICTION), "paper",  # the regime's run
+                                         **regime_run_size(LINEAR_FRICTION, s, "feedback")),
         },
     }
     return columns, size, hot
@@ -169,6 +189,7 @@ def works_section(
         Markdown and the numbers (``design``, ``estimator``, ``check``, ``validate``, ``runs``).
     """
     limits, rep = limits_md(PRESETS["paper-feedback"])
+    law = PRESETS["paper-feedback"].plant.friction  # the friction law the limits belong to
     head = ['<a id="works"></a>', "## What works", "", "### Why no design works at the paper's noise", "",
             *limits]
     if path is None:
@@ -176,7 +197,7 @@ def works_section(
             f"No design file: `{DEFAULT_DESIGN_FILE}` is not in this checkout; "
             "`nanofb reproduce --design FILE` shows a design here."
         )
-        return "\n".join(head) + "\n", {"design": None, "limits": rep.to_dict()}
+        return "\n".join(head) + "\n", {"design": None, "limits": rep.to_dict(), "limits_friction": law}
     head += ["### A validated design", ""]
     design = load_design(path)
     est = design_estimator(design)
@@ -192,17 +213,20 @@ def works_section(
         progress=runner.progress,
         force=s.force,
     )
+    lin = _at_paper_noise(design, "linear")
+    n_lin = min(LINEAR_VALIDATE_PATHS, s.n_paths)
+    val_lin = validate_design(lin, controller=None, n_paths=n_lin, seed=s.seed, corners=False,
+                              progress=runner.progress, force=s.force)
     ctrl = design_controller(**c.choice())  # the design's estimator with its options
     paper = _paper_controller_on(design)
     columns, size, hot = _run_columns(design, paper, ctrl, runner)
     rows, numbers_runs = _trajectory_rows(design, paper, columns)
-    hot_col = list(columns)[1]
     fig = _figures.regime_figure(
         columns,
         design.motion.v_star,
         rows=("x", "v_avg", "F_p", "err"),
         title=f"{design.name} ({est} estimator) beside the paper's design",
-        smooth={hot_col: design.plant.a / design.motion.v_star},
+        smooth={col: design.plant.a / design.motion.v_star for col in list(columns)[1:]},
     )
     figures["works"] = _figures.save(fig, out / "works.png")
     md = head + [
@@ -220,10 +244,13 @@ def works_section(
         "",
         md_table(["condition", "lhs", "rhs", "unit", "result", "what"], _validate_rows(val)),
         "",
+        *_linear_md(lin, val_lin, design.plant.friction, n_lin, s.seed),
         f"Trajectories of the design ({size['n_paths']} paths x {size['t_end']:g} s on its plant, "
-        f"{hot['t_end']:g} s with the paper's D_xi and its own D_eta) beside the paper's design: the paper's "
-        "gains and `paper` estimator on the same plant, and the report's `paper-feedback` run at the paper's "
-        f"noise ({s.n_paths} paths x {s.t_end:g} s):",
+        f"{hot['t_end']:g} s with the paper's D_xi and its own D_eta, under its `{design.plant.friction}` "
+        "friction and under `linear` friction) beside the paper's design: the paper's gains and `paper` "
+        "estimator on the same plant, and the report's `paper-feedback` runs at the paper's noise "
+        f"(`{PRESETS['paper-feedback'].plant.friction}` friction: {s.n_paths} paths x {s.t_end:g} s; "
+        f"`linear`: the regime table's run, {_linear_run_size(s)}):",
         "",
         "![what works](works.png)",
         "",
@@ -232,6 +259,7 @@ def works_section(
     ]
     numbers = {
         "limits": rep.to_dict(),
+        "limits_friction": law,
         "design": design.name,
         "file": str(path),
         "estimator": est,
@@ -241,5 +269,40 @@ def works_section(
             {"name": x.name, "passed": x.passed, "lhs": x.lhs, "rhs": x.rhs} for x in val.check.conditions
         ],
         "runs": numbers_runs,
+        "paper_noise_linear": {
+            "design": lin.name,
+            "friction": lin.plant.friction,
+            "temperature_K": fd_temperature(lin.plant, lin.motion.v_star),
+            "n_paths": n_lin,
+            "t_end_s": val_lin.t_end,
+            "validate_all_passed": val_lin.all_passed,
+            "validate_wall_time_s": sum(r["wall_time_s"] for r in val_lin.runs),
+            "validate": [{"name": x.name, "passed": x.passed, "lhs": x.lhs, "rhs": x.rhs}
+                         for x in val_lin.check.conditions],
+        },
     }
     return "\n".join(md), numbers
+
+
+def _linear_run_size(settings: Any) -> str:
+    """Paths and duration of the regime table's linear-friction runs, as the section prints them."""
+    size = regime_run_size(LINEAR_FRICTION, settings, "feedback")
+    return f"{size.get('n_paths', settings.n_paths)} paths x {size.get('t_end', settings.t_end):g} s"
+
+
+def _linear_md(lin: Design, val: ValidationResult, own_law: str, n: int, seed: int) -> list[str]:
+    """The validation at the paper's noise under linear friction: the tip's temperature, verdict and table."""
+    T = fd_temperature(lin.plant, lin.motion.v_star)
+    verdict = "**all pass**" if val.all_passed else "**not all pass**"
+    why = f"; {val.stopped}" if val.stopped else ""
+    return [
+        f"At the paper's noise (D_xi = {lin.plant.D_xi:g} nN^2 s, the design's D_eta) with `[plant] friction "
+        f"= \"linear\"` (friction linear about v*): fluctuation-dissipation, k_B T = D_xi v*/(2 F_f1), puts "
+        f"the tip at {T:.4g} K. `nanofb validate` of `{lin.name}` against the design's spec ({n} paths, seed "
+        f"{seed}, its default duration {val.t_end:.6g} s, no corners): "
+        f"{verdict}{why}. These verdicts belong to the `linear` law; under the design's own `{own_law}` law "
+        "the same noise runs the tip hot (its column below).",
+        "",
+        md_table(["condition", "lhs", "rhs", "unit", "result", "what"], _validate_rows(val)),
+        "",
+    ]
