@@ -269,7 +269,10 @@ def test_works_section_from_a_design_file(tmp_path):
     assert numbers["validate_all_passed"] == val.all_passed
     assert [c["name"] for c in numbers["validate"]] == [c.name for c in val.check.conditions]
     assert figures["works"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and "](works.png)" in md
-    assert len(numbers["runs"]) == 4  # the design and the paper's, on its plant and at the paper's noise
+    assert len(numbers["runs"]) == 6  # design and paper's: its plant, the paper's noise under both laws
+    lin = numbers["paper_noise_linear"]
+    assert lin["friction"] == "linear" and lin["n_paths"] == 3
+    assert isinstance(lin["validate_all_passed"], bool)
     limits = spec_limits(PRESETS["paper-feedback"])
     assert numbers["limits"] == limits.to_dict()
     assert all(f"- {line}" in md for line in limits.lines())

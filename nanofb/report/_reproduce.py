@@ -24,7 +24,6 @@ from ._intro_section import intro_markdown
 from ._markdown import write_report
 from ._noise_section import NOISE_PLAN, NOISE_PLAN_QUICK, noise_section, regime_point
 from ._regimes import (
-    LINEAR_FRICTION,
     PRESET_FRICTION_REGIMES,
     decide_regimes,
     regime_design,
@@ -273,8 +272,9 @@ def _regime_figures(numbers: dict[str, Any], out: Path, v_star: float) -> dict[s
     cols_fb = {r: {"open-loop": n["runs"]["sticky"], **{e: n["runs"][f"fb_{e}"] for e in ESTIMATORS}}
                for r, n in numbers.items()}
     cols_unc = {r: {"paper": n["runs"]["unc_paper"]} for r, n in numbers.items()}
-    lattice_period = PRESETS["paper-feedback"].plant.a / v_star
-    period = {"smooth": {r: lattice_period for r in ("paper noise", LINEAR_FRICTION)}}
+    # one lattice period, where the hot tip's jitter hides the curves (not under linear friction: it
+    # would also erase a sawtooth of one lattice period)
+    period = {"smooth": {"paper noise": PRESETS["paper-feedback"].plant.a / v_star}}
     return {
         "open_loop": _figures.save(_figures.regime_figure(
             cols_open, v_star, title="Open loop u = v* t: F_f2 = 0.25 nN and 15 nN", **period),

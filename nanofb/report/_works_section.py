@@ -177,7 +177,9 @@ def works_section(
         Design file.
     runner : Runner
         Runs the trajectories: the design's at most :data:`DESIGN_RUN` (and
-        :data:`PAPER_NOISE_T_END`), the paper's design at the settings' size.
+        :data:`PAPER_NOISE_T_END`), the paper's design at the settings' size (under linear friction:
+        the regime table's run). The validation at the paper's noise under linear friction uses at
+        most :data:`LINEAR_VALIDATE_PATHS` paths.
     out : Path
         Folder of ``works.png``.
     figures : dict
@@ -186,7 +188,9 @@ def works_section(
     Returns
     -------
     (str, dict)
-        Markdown and the numbers (``design``, ``estimator``, ``check``, ``validate``, ``runs``).
+        Markdown and the numbers (``design``, ``estimator``, ``check``, ``validate``, ``runs``,
+        ``limits``, ``limits_friction`` and ``paper_noise_linear``: the validation at the paper's
+        ``D_xi`` under linear friction, with the tip's temperature).
     """
     limits, rep = limits_md(PRESETS["paper-feedback"])
     law = PRESETS["paper-feedback"].plant.friction  # the friction law the limits belong to
@@ -226,7 +230,7 @@ def works_section(
         design.motion.v_star,
         rows=("x", "v_avg", "F_p", "err"),
         title=f"{design.name} ({est} estimator) beside the paper's design",
-        smooth={col: design.plant.a / design.motion.v_star for col in list(columns)[1:]},
+        smooth={list(columns)[1]: design.plant.a / design.motion.v_star},  # the hot tip's column
     )
     figures["works"] = _figures.save(fig, out / "works.png")
     md = head + [
