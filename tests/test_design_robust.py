@@ -1,0 +1,85 @@
+"""The robust design search on a room-temperature instrument (issue 20).
+
+The ``room-temperature`` preset against its sources' closed forms (SI), and the check that prunes
+the search: a candidate's loop structure must survive the calibration box in closed form (the
+lattice error over the scan rules the feed-forward out; the k_c error bounds the loop stiffness
+from above, Prandtl-Tomlinson on the stiffest true lattice from below). The design the search
+wrote (``examples/room-temperature-design.toml``) passes the check; its simulated validation is
+measured in ``benchmarks/bench_design_room.py`` (36 s: not a suite test).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import pytest
+
+from nanofb import PRESETS, load_design
+from nanofb.check import FEEDFORWARD_CONDITIONS, check_design
+from nanofb.design import spec_limits
+from nanofb.design._limits import gate_failures
+from nanofb.design._screen import Candidate
+
+K_B_SI = 1.380649e-23  # J/K
+ROOM = PRESETS["room-temperature"]
+
+
+def test_the_preset_is_the_instrument_its_sources_describe():
+    p, u = ROOM.plant, ROOM.uncertainty
+    eta = 2 * math.pi * p.F_f2 / (p.a * p.k_c)
+    assert 3.0 <= eta <= 10.0 and ROOM.motion.v_star >= 10.0
+    assert p.friction == "linear" and p.temperature == 300.0
+    # fluctuation-dissipation at v*, in SI: D_xi = 2 k_B T F_f1/v*  (N**2 s -> nN**2 s: 1e18)
+    D_si = 2 * K_B_SI * 300.0 * (p.F_f1 * 1e-9) / (ROOM.motion.v_star * 1e-9)
+    assert p.D_xi == pytest.approx(D_si * 1e18, rel=1e-12)
+    # a 100 fm/Hz**0.5 deflection noise at k_c = 1 N/m: D_eta = (k_c ASD)**2 / 2
+    asd_force = 1.0 * 100e-15  # N/Hz**0.5
+    assert p.D_eta == pytest.approx(asd_force**2 / 2 * 1e18, rel=1e-12)
+    assert abs(u.Dk_c) / p.k_c == pytest.approx(0.05)
+    assert abs(u.Da) / p.a == pytest.approx(0.01)
+    assert abs(u.DF_f2) / p.F_f2 == pytest.approx(0.1) and abs(u.DF_f1) / p.F_f1 == pytest.approx(0.1)
+
+
+def test_the_lattice_error_over_the_scan_rules_the_feed_forward_out():
+    spec = ROOM.spec_or_default
+    p, da = ROOM.plant, abs(ROOM.uncertainty.Da)
+    # the travel over which Da turns the feed-forward's phase by 1 rad, a (a - |Da|)/(2 pi |Da|)
+    one_rad = p.a * (p.a - da) / (2 * math.pi * da)
+    assert spec.scan_length_limit(ROOM) == pytest.approx(20 * p.a) and 20 * p.a > one_rad
+    for kx in (5.0, 10.0):
+        fails = gate_failures(ROOM, spec, Candidate("direct", True, 1e-5, kx, 20 * (1 + kx)))
+        assert any(f.startswith("lattice_mismatch_travel") for f in fails)
+        assert gate_failures(ROOM, spec, Candidate("direct", False, 1e-5, kx, 20 * (1 + kx))) == ()
+
+
+def test_the_calibration_box_bounds_the_loop_stiffness_on_both_sides():
+    spec = ROOM.spec_or_default
+    p, u = ROOM.plant, ROOM.uncertainty
+
+    def fails(kx: float) -> tuple[str, ...]:
+        return gate_failures(ROOM, spec, Candidate("kalman", False, 1e-5, kx, 20 * (1 + kx)))
+
+    # below: Prandtl-Tomlinson on the stiffest true lattice, k_c + k_x > 2 pi (F_f2 + |DF_f2|)/(a - |Da|)
+    stiffest = 2 * math.pi * (p.F_f2 + abs(u.DF_f2)) / (p.a - abs(u.Da))
+    assert any(f.startswith("calibration_lattice") for f in fails(0.9 * stiffest - p.k_c))
+    assert not any(f.startswith("calibration_lattice") for f in fails(1.1 * stiffest - p.k_c))
+    # above: the estimate's k_c error times the loop's stiffness (about |Dk_c|/k_c (k_c + k_x)/k_c < 1)
+    assert any(f.startswith("calibration_k_c") for f in fails(100.0))
+    assert fails(10.0) == ()
+
+
+def test_a_design_without_feed_forward_is_not_judged_by_the_feed_forward_rows():
+    d = load_design("examples/room-temperature-design.toml")
+    r = check_design(d)
+    assert r.all_passed
+    assert not set(FEEDFORWARD_CONDITIONS) & set(r.names())
+    assert r.travel == pytest.approx(20 * d.plant.a * 1e-9)  # the spec's scan length
+    on = check_design(replace(d, controller=replace(d.controller, feedforward=True)))
+    assert set(FEEDFORWARD_CONDITIONS) <= set(on.names())
+
+
+def test_the_limit_analysis_finds_the_robust_structure():
+    r = spec_limits(ROOM)
+    assert r.feasible and not r.best.feedforward
+    assert gate_failures(ROOM, ROOM.spec_or_default, r.best) == ()
