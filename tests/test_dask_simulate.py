@@ -5,6 +5,7 @@ equal the one-process run bit for bit, whatever the chunk size.
 """
 
 import json
+import logging
 import subprocess
 import sys
 
@@ -14,7 +15,7 @@ import xarray as xr
 
 from nanofb import PRESETS, DesignError
 from nanofb.cli import main
-from nanofb.sim import SimResult, simulate
+from nanofb.sim import SimResult, _ensemble, simulate
 from nanofb.sim import dask_backend as sim_dask
 
 WN = PRESETS["weak-noise"]
@@ -41,6 +42,31 @@ def test_bit_identical_to_the_plain_run_for_any_chunk_size(client, design, contr
     plain = simulate(design, **kw)
     for chunk in (1, 2, None):
         _same(plain.ds, simulate(design, **kw, scheduler=client, chunk_paths=chunk).ds)
+
+
+def test_one_pilot_per_simulate_call_whatever_the_chunk_count():
+    # threads (processes=False): the chunks run in this process, so the counter sees their pilots too
+    import distributed
+
+    kw = dict(controller="paper", t_end=0.02, n_paths=4, seed=4, progress=False)
+    assert _ensemble.estimate(PN, _ensemble.SimSettings.resolve(PN, **{**kw, "n_paths": 1})).seconds > (
+        _ensemble.RUN_SECONDS + _ensemble.PILOT_ABOVE_SECONDS)  # so that even a 1-path chunk is piloted
+
+    def pilots(call) -> int:
+        n0 = _ensemble.PILOT_RUNS
+        call()
+        return _ensemble.PILOT_RUNS - n0
+
+    assert pilots(lambda: simulate(PN, **kw)) == 1
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                       dashboard_address=":0", silence_logs=logging.ERROR)
+    with cluster, distributed.Client(cluster) as c:
+        for chunk in (1, 3, None):  # 4, 2 and 2 chunks
+            assert pilots(lambda: simulate(PN, **kw, scheduler=c, chunk_paths=chunk)) == 1  # noqa: B023
+        # the counter does see a chunk's pilot: chunks that each make their own pre-flight (run=simulate,
+        # as before) make one each
+        assert pilots(lambda: sim_dask.simulate_distributed(PN, scheduler=c, run=simulate, chunk_paths=1,
+                                                            **kw)) == 4
 
 
 def test_first_path_keeps_global_indices(client):

@@ -83,6 +83,8 @@ PILOT_ABOVE_SECONDS = 0.002
 #: Base steps per path of the pilot (at most; at most a quarter of one path of the run), and its paths.
 PILOT_STEPS = 20000
 PILOT_PATHS = 2
+#: Pilot runs made in this process so far (read by tests and ``benchmarks/bench_dask_pilot.py``).
+PILOT_RUNS = 0
 
 
 def _apply_threads() -> None:
@@ -185,15 +187,36 @@ def simulate(design: Design, settings: SimSettings | None = None, **keywords: An
         options = {k: v for k, v in s.keywords if k not in ("scheduler", "chunk_paths")}
         if options.get("controller") is None:  # the design's choice, as resolved here
             options["controller"] = s.controller
-        return simulate_distributed(design, scheduler=s.scheduler, chunk_paths=s.chunk_paths, run=simulate,
-                                    **options)
+
+        def preflight(n_chunk: int) -> None:  # once, here: the largest chunk's, as each chunk's was
+            chunk = SimSettings.resolve(design, **{**options, "n_paths": n_chunk, "progress": False})
+            _preflight(design, chunk)
+
+        return simulate_distributed(design, scheduler=s.scheduler, chunk_paths=s.chunk_paths,
+                                    run=simulate_chunk, preflight=preflight, **options)
     if progress_enabled(s.progress):
         print(s.choice.line(), file=sys.stderr)
+    _preflight(design, s)
+    fp, ip = _kernel_arrays(design, s)
+    return _run(design, s, fp, ip)
+
+
+def _preflight(design: Design, s: SimSettings) -> None:
+    """What a run checks before it starts: the paper law's ``v0``, and the cost (with its pilot)."""
     if s.friction == "paper" and s.model == "inertial" and not design.v0 > 0:
         raise DesignError("initial.v0", "the paper friction law needs v0 > 0")
     check_cost(estimate(design, s), force=s.force, progress=s.progress)
-    fp, ip = _kernel_arrays(design, s)
-    return _run(design, s, fp, ip)
+
+
+def simulate_chunk(design: Design, **keywords: Any) -> SimResult:
+    """One Dask chunk of a :func:`simulate` (the task body's ``run``): the run without its pre-flight.
+
+    The caller made the pre-flight once, for the largest chunk, before submitting any
+    (:func:`~nanofb.sim.dask_backend.simulate_distributed`); a chunk neither repeats its pilot nor
+    checks its cost again (its :class:`RunGuard` still watches the measured rate).
+    """
+    s = SimSettings.resolve(design, **keywords)
+    return _run(design, s, *_kernel_arrays(design, s))
 
 
 def estimate(design: Design, s: SimSettings, *, pilot: bool = True) -> RunCost:
@@ -219,6 +242,8 @@ def pilot_refinement(design: Design, s: SimSettings) -> float:
     slips, so a feedback run's refinement is not underestimated. 1.0 when the pilot cannot run.
     (Its time is not used: on a shared machine the wall time of so short a run measures the load.)
     """
+    global PILOT_RUNS
+    PILOT_RUNS += 1
     m = min(s.n_sub, 256)
     steps = max(m, min(PILOT_STEPS, s.n_samples * s.n_sub // 4))
     try:

@@ -5,7 +5,10 @@ Imported only when a scheduler is asked for (``simulate(..., scheduler=...)``, `
 module of :mod:`nanofb.sim` (not re-exported, since importing it imports ``distributed``), so that
 :mod:`nanofb.sweep` and :mod:`nanofb.cli` import it by name, inside the functions that need it.
 
-Each task calls the plain in-process :func:`~nanofb.sim.simulate` with ``first_path``: the
+The cost pre-flight (with its pilot run, which measures the step refinement) is made once, in
+the caller, for the largest chunk, before any task is submitted (``preflight``); each task calls
+the in-process run without it (``run``, :func:`nanofb.sim._ensemble.simulate_chunk`) with
+``first_path``: the
 counter-based random numbers are keyed by the global path index, so the merged ensemble is bit
 for bit the one-process run, whatever the chunk size or the number of workers. What travels to a
 worker is the :class:`~nanofb.Design` (a frozen dataclass) and the keyword arguments, serialized by
@@ -237,8 +240,9 @@ def merge_chunks(parts: list[xr.Dataset], *, first_path: int, wall_time_s: float
 
 
 def simulate_distributed(design: Any, *, scheduler: Any, run: Callable[..., SimResult],
-                         chunk_paths: int | None = None, n_paths: int = 20, first_path: int = 0,
-                         progress: bool = True, **options: Any) -> SimResult:
+                         preflight: Callable[[int], None] | None = None, chunk_paths: int | None = None,
+                         n_paths: int = 20, first_path: int = 0, progress: bool = True,
+                         **options: Any) -> SimResult:
     """:func:`~nanofb.sim.simulate` with the paths split into chunks run as Dask tasks.
 
     Parameters
@@ -247,8 +251,12 @@ def simulate_distributed(design: Any, *, scheduler: Any, run: Callable[..., SimR
     scheduler : str or distributed.Client
         See :func:`connect`.
     run : callable
-        The in-process simulator each task calls, :func:`nanofb.sim.simulate` (which passes
-        itself, so that this module does not import it back).
+        The in-process simulator each task calls: ``simulate``'s chunk body, without the pre-flight
+        (``simulate`` passes it, so that this module does not import the simulator); or
+        :func:`nanofb.sim.simulate` itself, when each chunk is to make its own pre-flight.
+    preflight : callable or None
+        Called once, in this process, with the paths of the largest chunk, before any task is
+        submitted (the cost check and its pilot run); it raises to refuse the run.
     chunk_paths : int or None
         Paths per task; default ``ceil(n_paths / worker threads)``, one chunk per core.
     n_paths, first_path, progress, **options
@@ -270,6 +278,8 @@ def simulate_distributed(design: Any, *, scheduler: Any, run: Callable[..., SimR
     with connect(scheduler) as client:
         size = int(chunk_paths) if chunk_paths is not None else math.ceil(n_paths / worker_threads(client))
         wall0 = time.perf_counter()
+        if preflight is not None:
+            preflight(min(size, n_paths))
         futures = {client.submit(run_chunk, run, design, options, f, n, pure=False, retries=RETRIES): f
                    for f, n in _chunks(first_path, n_paths, size)}
         bar = open_progress_bar(total=n_paths, desc=f"simulate {name} on dask", enabled=progress, unit="path")
