@@ -49,7 +49,7 @@ Examples of entries (issue 20's keys are written this way)::
     Alias("force_noise_asd", "nN*s**0.5", "nN/Hz**0.5", "force / frequency**0.5", "...",
           to_base=lambda A, c: square_of_decimal(A) / 2)
     # a controller number with a range (optional: a dataclass default of None)
-    Key("controller", "latency", "computation delay ...", "s", "s", "time", (0.0, 1e6),
+    Key("controller", "latency", "computation delay ...", "s", "s", "time", (0.0, 1e5),
         "nonnegative", default="0")
 """
 
@@ -374,7 +374,7 @@ KEYS: tuple[Key, ...] = (
         "positive", default="none"),
     # controller hardware: computation delay and the actuator's DAC (docs/simulator.md, "Actuator")
     Key("controller", "latency", "computation delay: the command computed at t_k acts from t_k + latency "
-        "(the previous one holds until then), 0 <= latency < Ts", "s", "s", "time", (0.0, 1e6),
+        "(the previous one holds until then), 0 <= latency < Ts", "s", "s", "time", (0.0, 1e5),
         "nonnegative", default="0"),
     Key("controller", "dac_bits", "resolution of the actuator's DAC over dac_range: LSB = dac_range/2**bits "
         "(only with dac_range; an integer)", "1", "1", "pure number", (1.0, 32.0), "positive",

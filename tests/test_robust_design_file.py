@@ -169,7 +169,8 @@ _SECTION = {"k_c": "plant", "m": "plant", "F_f0": "plant", "F_f1": "plant", "F_f
             "a": "plant", "D_xi": "plant", "D_eta": "plant", "v_star": "motion", "k_x": "controller",
             "k_I": "controller", "T": "controller", "Ts": "controller", "gamma_ft": "controller",
             "x0": "initial", "v0": "initial", "dxhat0": "initial", "lowpass_tau": "controller",
-            "kalman_disturbance": "controller"}
+            "kalman_disturbance": "controller", "latency": "controller", "dac_bits": "controller",
+            "dac_range": "controller"}
 _SECTION.update({f.name: "spec" for f in fields(Spec)})
 
 
@@ -177,7 +178,11 @@ def _set(design, name, value):
     sec = _SECTION[name]
     extra = {"T": {"Ts": None}, "Ts": {"T": max(value, 0.1)},  # keep T a multiple of Ts
              "lowpass_tau": {"estimator": "direct"},
-             "kalman_disturbance": {"estimator": "kalman"}}.get(name, {})
+             "kalman_disturbance": {"estimator": "kalman"},
+             # latency < Ts: a sample period past it, T a multiple of that (the latency's own range is Ts's)
+             "latency": {"Ts": 2 * value if value > 0 else None,
+                         "T": max(2 * value, 0.1) if value > 0 else 0.1},
+             "dac_bits": {"dac_range": 1e3}, "dac_range": {"dac_bits": 16}}.get(name, {})
     if sec == "spec":
         return replace(design, spec=Spec(**{name: value}))
     return replace(design, **{sec: replace(getattr(design, sec), **{name: value, **extra})})
@@ -189,9 +194,11 @@ def test_each_range_bound_is_accepted_and_the_next_decade_refused(name, lo, hi):
     for inside in ([lo, hi] if lo > 0 else [hi]):
         check_ranges(_set(d, name, inside))
         assert loads_design(design_to_toml(_set(d, name, inside))) == _set(d, name, inside)
-    outside = ([hi * 10] if name != "Ts" else []) + ([lo / 10] if lo > 0 else [])
+    # (past Ts's own upper bound the latency < Ts rule refuses first)
+    outside = ([hi * 10] if name not in ("Ts", "latency") else []) + ([lo / 10] if lo > 0 else [])
     for value in outside:
-        with pytest.raises(DesignError, match=rf"{_SECTION[name]}\.{name}: .* outside the plausible range"):
+        why = "outside the plausible range" + ("|must be an integer from 1 to 32" * (name == "dac_bits"))
+        with pytest.raises(DesignError, match=rf"{_SECTION[name]}\.{name}: .*({why})"):
             check_ranges(_set(d, name, value))
 
 

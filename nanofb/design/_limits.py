@@ -299,6 +299,8 @@ def spec_limits(design: Design, spec: Spec | None = None) -> LimitReport:
     robust = spec.is_robust(design)
     keep = (lambda c: not gate_failures(design, spec, c)) if robust else None
     preds = screen(nominal, spec, box, keep=keep)
+    if robust and not preds:  # the coarse grid misses the window the box leaves: the full grid, pruned
+        preds = screen(nominal, spec, box, keep=keep, coarse=False)
     if not preds:  # a robust spec that no candidate's loop structure survives: name the rows
         preds = screen(nominal, spec, box)
         failing = gate_failures(design, spec, preds[0].candidate)
