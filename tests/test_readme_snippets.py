@@ -85,6 +85,14 @@ EXCLUDED = {
         "examples/weak-noise-quiet-design.toml"),
     "nanofb validate examples/weak-noise-quiet-design.toml": "90 s of validation runs; "
                                                               "tests/test_spec.py validates a short run",
+    "nanofb design examples/room-temperature.toml --validate": (
+        "165 s robust search (README, measured by hand; no test repeats it); tests/test_design_validate.py "
+        "runs the search on weak-noise-quiet, examples/room-temperature-design.toml is this one's output"),
+    "nanofb design examples/room-temperature.toml --tradeoff": (
+        "20 s of analysis; tests/test_design_tradeoff.py runs the --tradeoff command"),
+    "nanofb validate examples/room-temperature-design.toml": (
+        "13 runs of 20 paths, 36-138 s (README, measured by hand); tests/test_design_validate.py "
+        "validates the weak-noise-quiet example"),
 }
 #: Exit codes the README documents for a command (default 0): a failing design exits 1.
 EXIT_CODES = {"nanofb check examples/paper-feedback.toml": 1}
