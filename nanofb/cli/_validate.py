@@ -47,7 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="simulate a design (and, for a robust spec, its uncertainty box) against its spec",
         description="Run the nonlinear ensemble on a design with its own estimator (and, when its spec is "
         "robust, on the corners of its uncertainty box and seeded samples inside it); judge divergence, "
-        "mean tracking error, sigma_x (95 %% upper confidence bounds) and stick-slip against the design's "
+        "mean tracking error, sigma_x (95 % upper confidence bounds) and stick-slip against the design's "
         "[spec] (defaults: a/4, a/4, stick-slip forbidden), with the linear predictions beside. "
         "Exit 0 if validated, 1 if not, 2 for unusable input.",
     )
