@@ -83,3 +83,43 @@ def test_the_limit_analysis_finds_the_robust_structure():
     r = spec_limits(ROOM)
     assert r.feasible and not r.best.feedforward
     assert gate_failures(ROOM, ROOM.spec_or_default, r.best) == ()
+
+
+def test_the_screen_predicts_the_simulated_spread_with_the_lattice_within_its_linearization_error():
+    """The room-temperature design (friction linear: exact in v) on its lattice: the frozen-phase
+    dlyap variance, averaged over the phases the sliding tip visits, against a 16-path simulation.
+
+    Two derived allowances beside 3 standard errors:
+
+    * the linearization: the spread sigma of x about the lattice orbit averages the lattice
+      stiffness K cos(theta), K = 2 pi F_f2/a, to K cos(theta) exp(-q**2/2), q = 2 pi sigma/a; the
+      variance, ~1/(k + K cos theta) with k = k_c + k_x, moves by at most K (1 - exp(-q**2/2))/(k - K);
+    * the frozen phase: averaging over frozen phases is exact for loop modes much faster than the
+      lattice passage a/v*; a mode as slow as the passage (here the integral's, 1/100 s against
+      10 ms) sees the phase-averaged stiffness instead, and for a stiffness-limited variance the
+      mean over theta of 1/(k + K cos theta), 1/sqrt(k**2 - K**2), becomes 1/k: lower by the factor
+      sqrt(1 - (K/k)**2). (Measured: without the lattice the two agree within 2.5 SE; thermal noise
+      alone on the lattice, the simulation is 6.9 % below the frozen-phase mean, the factor is 0.939.)
+    """
+    import numpy as np
+
+    from nanofb.analysis import sampled_loop
+    from nanofb.sim import simulate
+
+    d = load_design("examples/room-temperature-design.toml").nominal()
+    c = d.controller
+    r = sampled_loop(d, estimator=c.estimator, feedforward=c.feedforward, n_phases=8, periodic=False,
+                     covariance=True)
+    assert r.stable
+    pred = float(np.mean(r.sigma_x_frozen**2))
+    res = simulate(d, t_end=0.4, n_paths=16, seed=5, progress=False, save_every=10 * c.sample_period)
+    assert res.status_counts() == {"ok": 16}
+    st = res.stationary((0.1, 0.4))
+    var, se = st["var_x_nm2"], st["var_x_se_nm2"]
+    p = d.plant
+    K, k = 2 * math.pi * p.F_f2 / p.a, p.k_c + c.k_x
+    q = 2 * math.pi * math.sqrt(pred) / p.a
+    lin = K * (1 - math.exp(-q * q / 2)) / (k - K)
+    narrowing = math.sqrt(1 - (K / k) ** 2)
+    assert narrowing < 0.95  # the lattice matters here: a frozen-lattice error would show
+    assert pred * narrowing * (1 - lin) - 3 * se < var < pred * (1 + lin) + 3 * se
