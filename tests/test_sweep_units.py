@@ -36,8 +36,10 @@ def test_every_axis_shows_its_design_file_unit_with_the_same_number(key):
         assert UREG.Quantity(1.0, axis.unit).to(axis.internal_unit).magnitude == pytest.approx(1.0, rel=1e-12)
     assert axis.to_dict()["unit"] == axis.unit
     cf = cf_units(axis.unit)
-    if "**0.5" in axis.unit:  # a noise amplitude: UDUNITS-2 has no fractional power
+    if "**0.5" in axis.unit or axis.unit == "dB":  # a noise amplitude, a decibel: not in UDUNITS-2
         assert cf is None
+    elif axis.unit == "deg":
+        assert cf == "degree"  # UDUNITS-2's spelling of the plane angle
     else:
         assert cf == axis.unit and _UDUNITS.fullmatch(cf), cf
 

@@ -214,6 +214,8 @@ def _covariances(
     for i, m in enumerate(maps):
         if radius[i] < 1.0:
             P = dlyap_balanced(m.M, m.N @ m.W @ m.N.T)
+            if not np.all(np.isfinite(P)):  # marginal to working precision: no stationary spread
+                continue
             Ps.append(P)
             sig_f[i] = math.sqrt(max(P[0, 0], 0.0))
     dphi = design.uncertainty.Dphi if design.uncertainty is not None else 0.0
@@ -414,6 +416,8 @@ def _periodic(
         S = maps.M[i] @ S @ maps.M[i].T + V[i]
         Phi = maps.M[i] @ Phi
     P = dlyap_balanced(Phi, S)
+    if not np.all(np.isfinite(P)):
+        return growth, None, th_plant, v_mid
     Ps = np.empty((K, n, n))
     for i in range(K):
         Ps[i] = P

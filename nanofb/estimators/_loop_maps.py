@@ -347,13 +347,25 @@ def spectral_radius(M: np.ndarray) -> np.ndarray:
 
 
 def dlyap_balanced(M: np.ndarray, V: np.ndarray) -> np.ndarray:
-    """``P = M P M^T + V`` by ``control.dlyap`` on a power-of-two balanced realization."""
+    """``P = M P M^T + V`` by ``control.dlyap`` on a power-of-two balanced realization.
+
+    A loop marginal to working precision (an eigenvalue 1 - 1e-300 from ``k_I = 1e-300``: the solve
+    is singular) has no finite stationary covariance: every entry is ``inf`` then.
+    """
+    import warnings
+
     import control  # heavy (1.5 s): imported lazily everywhere
+    from scipy.linalg import LinAlgError, LinAlgWarning
 
     _, (d, _) = matrix_balance(M, permute=False, separate=True)
     Ms = M * (d[None, :] / d[:, None])
     Vs = V / np.outer(d, d)
-    Ps = control.dlyap(Ms, 0.5 * (Vs + Vs.T))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", LinAlgWarning)
+        try:
+            Ps = control.dlyap(Ms, 0.5 * (Vs + Vs.T))
+        except (LinAlgWarning, LinAlgError):
+            return np.full(M.shape, np.inf)
     return 0.5 * (Ps + Ps.T) * np.outer(d, d)
 
 

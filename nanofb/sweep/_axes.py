@@ -18,7 +18,8 @@ from .. import _schema
 from .._inputs import parse_axis as read_axis
 from .._params import Design, DesignError, Uncertainty
 
-__all__ = ["SweepAxis", "parse_axis", "with_value", "key_unit", "file_unit", "cf_units", "SWEEP_KEYS"]
+__all__ = ["SweepAxis", "parse_axis", "with_value", "key_unit", "file_unit", "cf_units", "cf_comment",
+           "SWEEP_KEYS"]
 
 #: Every key a sweep may vary (``section.name``, as in design files), with its internal unit: the
 #: quantities of :mod:`nanofb._schema` and their aliases (a choice or boolean is no axis).
@@ -51,9 +52,23 @@ def cf_units(unit: str) -> str | None:
     The design-file spellings (``N/m``, ``N/(m*s)``, ``nN**2*s``, ``1/s``, ``rad``, ``1``) are
     UDUNITS-2 syntax as they stand; a fractional power (the noise amplitudes ``nN*s**0.5``,
     ``nN/Hz**0.5``) is not expressible in UDUNITS-2, and such an axis gets no ``units`` attribute
-    (its unit stays in ``design_file_unit``) rather than one that parses to a wrong unit.
+    (its unit stays in ``design_file_unit``) rather than one that parses to a wrong unit. The margins'
+    ``dB`` (a logarithmic ratio) has no UDUNITS-2 unit either; ``deg`` is spelled ``degree`` there.
     """
-    return None if _FRACTIONAL_POWER.search(unit) else unit
+    if _FRACTIONAL_POWER.search(unit) or unit in _NOT_UDUNITS:
+        return None
+    return _UDUNITS_SPELLING.get(unit, unit)
+
+
+#: Design-file units without a UDUNITS-2 unit, with the reason the axis' comment gives.
+_NOT_UDUNITS = {"dB": "UDUNITS-2 has no decibel (a logarithmic ratio)"}
+#: Design-file units that UDUNITS-2 spells otherwise.
+_UDUNITS_SPELLING = {"deg": "degree"}
+
+
+def cf_comment(unit: str) -> str:
+    """Why an axis in ``unit`` has no netCDF ``units`` attribute (when :func:`cf_units` gives none)."""
+    return f"no units attribute: {_NOT_UDUNITS.get(unit, 'UDUNITS-2 has no fractional power')} ({unit})"
 
 
 def _field(key: str) -> tuple[str, str]:

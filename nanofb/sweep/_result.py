@@ -14,7 +14,7 @@ from .._design_file import loads_design
 from .._io import atomic_path
 from .._params import Design
 from ..sim import NETCDF_ENGINE, REASONS
-from ._axes import SweepAxis, cf_units
+from ._axes import SweepAxis, cf_comment, cf_units
 from ._cells import METRICS, STICK_SLIP_FLAGS
 from ._plot import plot_sweep
 
@@ -53,7 +53,7 @@ def sweep_dataset(axes: tuple[SweepAxis, ...], records: dict[int, dict[str, Any]
         if cf is not None:
             meta["units"] = cf
         else:
-            meta["comment"] = f"no units attribute: UDUNITS-2 has no fractional power ({a.unit})"
+            meta["comment"] = cf_comment(a.unit)
         coords[a.key] = (a.key, np.array(a.values), meta)
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
