@@ -123,3 +123,18 @@ def test_the_screen_predicts_the_simulated_spread_with_the_lattice_within_its_li
     narrowing = math.sqrt(1 - (K / k) ** 2)
     assert narrowing < 0.95  # the lattice matters here: a frozen-lattice error would show
     assert pred * narrowing * (1 - lin) - 3 * se < var < pred * (1 + lin) + 3 * se
+
+
+def test_validate_refuses_a_box_the_calibration_limit_rules_out_without_simulating_it():
+    """The issue's case: the validated weak-noise-quiet design with a 1 % k_c box (the closed form
+    needs <= 0.118 %) ran for over 15 min of diverging corners; now only the nominal plant runs."""
+    from nanofb._params import Uncertainty
+    from nanofb.validate import validate_design
+
+    d = load_design("examples/weak-noise-quiet-design.toml")
+    d = replace(d, uncertainty=Uncertainty(Dk_c=0.01))
+    v = validate_design(d, n_paths=3, t_end=0.1, progress=False)
+    assert not v.all_passed and len(v.runs) == 1
+    assert "calibration_k_c" in {c.name for c in v.check.failed}
+    assert "not simulated" in v.stopped and "--force" in v.stopped
+    assert check_design(d)["calibration_k_c"].passed is False  # the same row as nanofb check

@@ -521,8 +521,15 @@ def validate_design(
         sx = "unstable" if pred.sigma_x_sampled is None else f"{pred.sigma_x_sampled:.3g} nm"
         beside = (f"; linear prediction: sampled loop ({pred.estimator}) {sx}, continuous "
                   f"{pred.sigma_x_continuous:.3g} nm")
-    judged, stopped = _judge_runs(runner, designs, entry, spec, lim_m, lim_s, beside, notes, found)
-    conds += judged
+    refused = _calibration_refusal(design, controller, robust and bool(box), force)
+    judged, stopped = _judge_runs(runner, [nominal] if refused else designs, entry, spec, lim_m, lim_s,
+                                  beside, notes, found)
+    conds += judged + refused
+    if refused and not stopped:
+        stopped = (f"the uncertainty box is not simulated ({len(designs) - 1} runs): "
+                   + "; ".join(f"{c.name} {c.shown[0]:.3g} vs {c.shown[1]:.3g} {c.shown[2]}" for c in refused)
+                   + " in closed form (nanofb check): no loop of this structure survives the box; "
+                   "--force (force=True) simulates it anyway")
     check = CheckResult(
         design=design.name, conditions=tuple(conds), margin=1.0, travel=design.motion.v_star * t_end * 1e-9
     )
@@ -530,6 +537,25 @@ def validate_design(
                             t_end=float(t_end), prediction=pred, notes=tuple(notes), robust=robust,
                             stopped=stopped, slips=tuple(found.slips),
                             calibration_offsets=tuple(found.offsets))
+
+
+#: Closed-form calibration rows of ``nanofb check`` that refuse a box before its runs (docs/conditions.md).
+CALIBRATION_REFUSAL = ("calibration_k_c", "calibration_lattice")
+
+
+def _calibration_refusal(design: Design, controller: str | None, robust_box: bool,
+                         force: bool) -> list[Condition]:
+    """The failed :data:`CALIBRATION_REFUSAL` rows of a robust design run with its own estimator.
+
+    The estimators infer the tip position through the nominal ``k_c`` and the law's lattice model;
+    a box that these closed forms rule out for the design's loop structure (verified against the
+    simulator within a factor 1.5, tests/test_calibration_simulated.py) diverges or breaks the spec at
+    its corners, and simulating it can take many minutes of unresolved steps. ``[]`` with ``force``,
+    another controller (e.g. the idealizations, which know ``x``), or no box.
+    """
+    if force or controller is not None or not robust_box:
+        return []
+    return list(check_design(design, only=CALIBRATION_REFUSAL).failed)
 
 
 def _judge_runs(runner: Runner, designs: list[Design], entry: Any, spec: Any, lim_m: float, lim_s: float,
