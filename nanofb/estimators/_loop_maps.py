@@ -32,11 +32,12 @@ friction slope ``F_f1/v``. Linearized at ``x = x*`` instead, ``sigma_x`` of that
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.linalg import matrix_balance
+from scipy.linalg import LinAlgError, LinAlgWarning, matrix_balance
 
 from .._params import Design, DesignError
 from ._base import EstimatorChoice, LinearEstimator
@@ -352,10 +353,7 @@ def dlyap_balanced(M: np.ndarray, V: np.ndarray) -> np.ndarray:
     A loop marginal to working precision (an eigenvalue 1 - 1e-300 from ``k_I = 1e-300``: the solve
     is singular) has no finite stationary covariance: every entry is ``inf`` then.
     """
-    import warnings
-
     import control  # heavy (1.5 s): imported lazily everywhere
-    from scipy.linalg import LinAlgError, LinAlgWarning
 
     _, (d, _) = matrix_balance(M, permute=False, separate=True)
     Ms = M * (d[None, :] / d[:, None])
