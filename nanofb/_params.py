@@ -617,7 +617,7 @@ class Design:
             raise DesignError("spec", "expected Spec or None")
         p = self.plant
         if p.temperature is not None:  # the label holds only while D_xi is its fluctuation-dissipation value
-            D_xi = 2.0 * _schema.K_B * p.temperature * p.F_f1 / self.motion.v_star
+            D_xi = _schema.TEMPERATURE.to_base(p.temperature, {"F_f1": p.F_f1, "v_star": self.motion.v_star})
             if not math.isclose(D_xi, p.D_xi, rel_tol=1e-12):  # D_xi, F_f1 or v* changed since: D_xi rules
                 object.__setattr__(self, "plant", replace(p, temperature=None))
         if self.uncertainty is not None:
@@ -650,8 +650,8 @@ class Design:
             return self.plant
         p = self.plant
         F_f1 = p.F_f1 + u.DF_f1
-        T = p.temperature
-        D_xi = p.D_xi if T is None else 2.0 * _schema.K_B * T * F_f1 / self.motion.v_star
+        T, context = p.temperature, {"F_f1": F_f1, "v_star": self.motion.v_star}
+        D_xi = p.D_xi if T is None else _schema.TEMPERATURE.to_base(T, context)
         return replace(
             p,
             k_c=p.k_c + u.Dk_c,

@@ -70,6 +70,11 @@ class Condition:
         rhs, _ = to_display(self.rhs, self.unit)
         return lhs, rhs, unit
 
+    def brief(self) -> str:
+        """``name lhs vs rhs unit`` in the displayed units: one failing row in a sentence."""
+        lhs, rhs, unit = self.shown
+        return f"{self.name} {lhs:.3g} vs {rhs:.3g} {unit}"
+
     @property
     def citation(self) -> str:
         """:attr:`source` with the paper's printed number: ``Filtering condition (Eq. (11), Sec. IV.A)``."""

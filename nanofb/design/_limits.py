@@ -178,8 +178,6 @@ def corner_score(design: Design, cand: Candidate, spec: Spec) -> float:
     return max((predict(d, cand).score(spec, d) for d in box_corners(design, max_corners=8)), default=0.0)
 
 
-_corner_score = corner_score
-
 
 def gate_failures(design: Design, spec: Spec, cand: Candidate) -> tuple[str, ...]:
     """The continuous rows of ``nanofb check`` that ``cand`` fails on ``design`` (with its box).
@@ -203,7 +201,7 @@ def _gate_failures(design: Design, spec: Spec, cand: Candidate) -> tuple[str, ..
     d = replace(cand.apply(design), spec=spec)
     cheap = tuple(n for n in condition_names(uncertain=d.uncertainty is not None) if n not in _COSTLY_ROWS)
     failed = check_design(d, only=cheap).failed or check_design(d, sampled=False).failed
-    return tuple(f"{c.name} {c.shown[0]:.3g} vs {c.shown[1]:.3g} {c.shown[2]}" for c in failed)
+    return tuple(c.brief() for c in failed)
 
 
 def _robust_best(design: Design, nominal: Design, spec: Spec,
@@ -225,7 +223,7 @@ def _robust_best(design: Design, nominal: Design, spec: Spec,
             group_kx = sorted(group, key=lambda p: -p.candidate.k_x)[:2]
             group_rho = sorted(group, key=lambda p: p.rho)[:1]
             picked += [p for p in group_kx + group_rho if p not in picked]
-    scored = [(max(p.score(spec, nominal), _corner_score(design, p.candidate, spec)), p) for p in picked]
+    scored = [(max(p.score(spec, nominal), corner_score(design, p.candidate, spec)), p) for p in picked]
     worst, best = min(scored, key=lambda sp: sp[0])
     return best, worst
 
@@ -293,10 +291,10 @@ def spec_limits(design: Design, spec: Spec | None = None) -> LimitReport:
     spec = spec or design.spec_or_default
     nominal = design.nominal()
     box = search_box(design, spec)
-    calib = calibration_limit(design, spec, box) if spec.is_robust(design) else None
+    robust = spec.is_robust(design)
+    calib = calibration_limit(design, spec, box) if robust else None
     if calib is not None:  # ruled out in closed form: nothing to screen
         return LimitReport(feasible=False, limits=(calib,), best=None, score=math.inf, box=box)
-    robust = spec.is_robust(design)
     keep = (lambda c: not gate_failures(design, spec, c)) if robust else None
     preds = screen(nominal, spec, box, keep=keep)
     if robust and not preds:  # the coarse grid misses the window the box leaves: the full grid, pruned
@@ -365,7 +363,7 @@ def spec_limits(design: Design, spec: Spec | None = None) -> LimitReport:
             lo, hi = 0.0, 1.0
             for _ in range(8):
                 mid = 0.5 * (lo + hi)
-                ok = _corner_score(_scaled(design, mid), best.candidate, spec) < 1.0
+                ok = corner_score(_scaled(design, mid), best.candidate, spec) < 1.0
                 lo, hi = (mid, hi) if ok else (lo, mid)
             feasible = False
             limits.append(Limit("robust", worst, 1.0, "1", "uncertainty", lo, "1",

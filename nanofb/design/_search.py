@@ -280,7 +280,7 @@ def design_validate(design: Design, *, spec: Spec | None = None, seed: int = 0, 
 def _sim_limit(val: ValidationResult) -> Limit:
     """The failing simulated items when the analysis predicted none (its linearization too optimistic)."""
     failed = val.check.failed
-    names = ", ".join(f"{c.name} {c.shown[0]:.3g} vs {c.shown[1]:.3g} {c.shown[2]}" for c in failed)
+    names = ", ".join(c.brief() for c in failed)
     c = failed[0] if failed else None
     return Limit(c.name if c else "none", c.lhs if c else math.nan, c.rhs if c else math.nan,
                  c.unit if c else "1", "nonlinearity", math.nan, "1",

@@ -17,6 +17,23 @@ __all__ = ["plot_region", "axis_label"]
 _COLORS = {"nominal": "0.15", "paper": "tab:orange", "robust": "tab:green", "floquet": "tab:purple"}
 
 
+
+def region_axes(result: Any, ax: Axes | None, *,
+                figsize: tuple[float, float]) -> tuple[Any, Axes, PlotHandle]:
+    """The figure, axes and handle of a region plot: a new figure when ``ax`` is None, the axes'
+    scales from ``result.x_log`` / ``result.y_log``."""
+    import matplotlib.pyplot as plt  # matplotlib is slow to import: only when drawing
+
+    if ax is None:
+        fig, ax = plt.subplots(figsize=figsize)
+    else:
+        fig = ax.figure
+    if result.x_log:
+        ax.set_xscale("log")
+    if result.y_log:
+        ax.set_yscale("log")
+    return fig, ax, PlotHandle(fig, ax)
+
 def axis_label(name: str) -> str:
     """``"$k_x$ [N/m]"`` style label of a region axis."""
     axis = GAIN_AXES.get(name)
@@ -61,21 +78,12 @@ def plot_region(result: Any, ax: Axes | None = None) -> PlotHandle:
     -------
     PlotHandle
     """
-    import matplotlib.pyplot as plt  # matplotlib is slow to import: only when drawing
-    from matplotlib.lines import Line2D
+    from matplotlib.lines import Line2D  # matplotlib is slow to import: only when drawing
     from matplotlib.patches import Patch
 
     own_figure = ax is None
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(10, 5.5))
-    else:
-        fig = ax.figure
-    h = PlotHandle(fig, ax)
+    fig, ax, h = region_axes(result, ax, figsize=(10, 5.5))
     x, y = result.x, result.y
-    if result.x_log:
-        ax.set_xscale("log")
-    if result.y_log:
-        ax.set_yscale("log")
     legend: list[Any] = []
 
     h.add("nominal-fill", _fill(ax, x, y, result.eig_stable, colors=["#c6dbef"], alpha=0.6))

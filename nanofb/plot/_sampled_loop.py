@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from ._handle import PlotHandle
-from ._region_plot import _edge
+from ._region_plot import _edge, region_axes
 
 __all__ = ["plot_sampled_loop", "plot_sampled_region"]
 
@@ -114,20 +114,11 @@ def plot_sampled_region(result: Any, ax: Any = None) -> PlotHandle:
     Layers: ``"continuous-fill"`` and ``"continuous"`` (its boundary), ``"sampled-fill"``,
     ``"sampled"`` (grid boundary and bisected curves), ``"design"``.
     """
-    import matplotlib.pyplot as plt  # matplotlib is slow to import: only when drawing
-    from matplotlib.lines import Line2D
+    from matplotlib.lines import Line2D  # matplotlib is slow to import: only when drawing
     from matplotlib.patches import Patch
 
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(9.5, 5.5))
-    else:
-        fig = ax.figure
-    h = PlotHandle(fig, ax)
+    fig, ax, h = region_axes(result, ax, figsize=(9.5, 5.5))
     x, y = result.x, result.y
-    if result.x_log:
-        ax.set_xscale("log")
-    if result.y_log:
-        ax.set_yscale("log")
     legend: list[Any] = []
     h.add("continuous-fill", _fill(ax, x, y, result.continuous_stable, "#c6dbef", 0.6))
     h.add(

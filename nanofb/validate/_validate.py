@@ -527,7 +527,7 @@ def validate_design(
     conds += judged + refused
     if refused and not stopped:
         stopped = (f"the uncertainty box is not simulated ({len(designs) - 1} runs): "
-                   + "; ".join(f"{c.name} {c.shown[0]:.3g} vs {c.shown[1]:.3g} {c.shown[2]}" for c in refused)
+                   + "; ".join(c.brief() for c in refused)
                    + " in closed form (nanofb check): no loop of this structure survives the box; "
                    "--force (force=True) simulates it anyway")
     check = CheckResult(
